@@ -25,11 +25,13 @@ setup(
         "console_scripts": [
             "fjm = fjm_control.cli:main",
             "plant_sim = fjm_plant_sim.plant_sim:main",
+            "fjm_driver = fjm_plant_sim.driver:main",
             "reference = fjm_control.nodes.reference:main",
             "zvdd_shaper = fjm_control.nodes.zvdd_shaper:main",
             "pd_flc = fjm_control.nodes.pd_flc:main",
             "nc_flc = fjm_control.nodes.nc_flc:main",
             "mixer = fjm_control.nodes.mixer:main",
+            "recorder = fjm_control.nodes.recorder:main",
         ],
     },
 )

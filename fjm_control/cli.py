@@ -11,6 +11,9 @@ COMMANDS = {
     "calibrate": ("fjm_control.calibrate", "re-run the search for the paper's unstated details"),
     "alternatives": ("fjm_control.alternatives", "print the numbers behind each documented ambiguity"),
     "bench": ("fjm_control.bench", "speed of the fuzzy engine and of the offline loop"),
+    "check-driver": ("fjm_control.check_driver", "check the joint-state publisher against docs/hardware.md"),
+    "report": ("fjm_control.report", "metrics and figures of a recorded rosbag2 run, one row per step"),
+    "identify": ("fjm_control.identify_cli", "estimate the deflection mode from a bag; rank and write shapers"),
 }
 
 

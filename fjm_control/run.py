@@ -42,10 +42,13 @@ MODULES = {
     "pd_flc": "fjm_control.nodes.pd_flc",
     "nc_flc": "fjm_control.nodes.nc_flc",
     "mixer": "fjm_control.nodes.mixer",
+    "recorder": "fjm_control.nodes.recorder",
 }
 SAMPLE_READERS = ("zvdd_shaper", "pd_flc", "nc_flc")
 """Nodes that read every plant sample; with the reference node and the recorder, the plant
 waits for all of them before its first sample."""
+RECORDER_DRAIN_S = 0.5
+"""After the other nodes have stopped, the recorder gets this long to take in what is in flight."""
 REALTIME_LEAD_S = 4.0
 """Real-time runs step this long after the first sample. Fast DDS announces a participant in a
 burst at start-up and then every 3 s, so a pair of nodes that missed each other's burst (a busy
@@ -87,13 +90,17 @@ def command(node: str) -> list[str]:
 
 
 def node_args(node: str, scheme: str, params: pathlib.Path, lockstep: bool, duration: float,
-              logdir: pathlib.Path, rate_hz: float | None = None) -> list[str]:
+              logdir: pathlib.Path, rate_hz: float | None = None, bag: pathlib.Path | None = None,
+              storage: str = "mcap") -> list[str]:
     args = ["--ros-args", "--params-file", str(params)]
     sets: dict[str, str] = {}
+    if node == "recorder":
+        sets |= {"output": str(bag), "storage": storage}
     if rate_hz is not None and node in ("plant_sim", *SAMPLE_READERS):
         sets["rate_hz"] = repr(float(rate_hz))
     if node == "plant_sim":
-        sets["wait_for_subscribers"] = str(sum(1 for n in NODES[scheme] if n in SAMPLE_READERS) + 2)
+        sets["wait_for_subscribers"] = str(sum(1 for n in NODES[scheme] if n in SAMPLE_READERS) + 2
+                                           + (bag is not None))
         sets["stats_file"] = str(logdir / "plant_stats.json")
     if lockstep:
         if node == "plant_sim":
@@ -205,10 +212,12 @@ def ros_env() -> dict[str, str]:
 
 
 def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | None,
-        out: pathlib.Path | None, log=print, rate_hz: float | None = None) -> dict:
+        out: pathlib.Path | None, log=print, rate_hz: float | None = None,
+        bag: pathlib.Path | None = None, storage: str = "mcap") -> dict:
     """Run one scheme and return ``{"schemes": {scheme: metrics}, "run": {...}}``.
 
-    ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz)."""
+    ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz); ``bag`` also
+    records every topic with the ``recorder`` node into that (new) rosbag2 directory."""
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
     if not (0.0 < duration < 1e6):
@@ -216,6 +225,10 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     params = params if params is not None else config_file(scheme)
     if not params.exists():
         raise ValueError(f"parameter file {params} does not exist")
+    if bag is not None and bag.exists():
+        raise ValueError(f"bag {bag} exists already; a bag is never overwritten")
+    if storage not in ("mcap", "sqlite3"):
+        raise ValueError(f"storage must be mcap or sqlite3, got {storage!r}")
     logdir = out / "logs" if out is not None else pathlib.Path(tempfile.mkdtemp(prefix="fjm_run_"))
     logdir.mkdir(parents=True, exist_ok=True)
     env = ros_env()
@@ -238,10 +251,11 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             return
         if procs:
             return
-        for name in NODES[scheme]:
+        for name in NODES[scheme] + (("recorder",) if bag is not None else ()):
             f = open(logdir / f"{name}.log", "w")
             procs[name] = subprocess.Popen(
-                command(name) + node_args(name, scheme, params, lockstep, duration, logdir, rate_hz),
+                command(name) + node_args(name, scheme, params, lockstep, duration, logdir, rate_hz,
+                                          bag, storage),
                 stdout=f, stderr=subprocess.STDOUT, env=env, start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
             f"nodes {', '.join(procs)}; logs in {logdir}")
@@ -264,7 +278,11 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             cpu = {n: 100.0 * (end[n] - warm["cpu"][n]) / span for n in end
                    if end[n] is not None and warm["cpu"][n] is not None}
     finally:
-        codes = stop_all(procs)
+        recorder = {n: p for n, p in procs.items() if n == "recorder"}
+        codes = stop_all({n: p for n, p in procs.items() if n != "recorder"})
+        if recorder:
+            time.sleep(RECORDER_DRAIN_S)
+            codes |= stop_all(recorder, grace=30.0)
     wall = time.monotonic() - t0
     crashed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130)}
     if crashed:
@@ -290,9 +308,23 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     stats = logdir / "plant_stats.json"
     if stats.exists():
         result["run"]["plant"] = json.loads(stats.read_text())
+    if bag is not None:
+        result["run"]["bag"] = bag_summary(bag, result["run"].get("plant", {}).get("samples"))
     if out is not None:
         np.savez(out / f"{scheme}.npz", stamp_ns=stamps, data=data)
     return result
+
+
+def bag_summary(bag: pathlib.Path, published: int | None) -> dict:
+    """Messages per topic in the closed bag, and the JointStates it holds against the plant's count."""
+    from .bag import read_bag
+    from .topics import JOINT_STATES
+
+    b = read_bag(bag)
+    recorded = b.topics.get(JOINT_STATES, ("", 0))[1]
+    return {"path": str(bag), "storage": b.storage, "messages": {t: n for t, (_, n) in b.topics.items()},
+            "joint_states_recorded": recorded, "joint_states_published": published,
+            "joint_states_missing": None if published is None else published - recorded}
 
 
 def _cpu_seconds(pid: int) -> float | None:
@@ -335,11 +367,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--params", type=pathlib.Path, default=None, help="ROS parameter file to use")
     ap.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: the file's, 1000)")
     ap.add_argument("--out", type=pathlib.Path, default=None, help="directory for logs and the recording")
+    ap.add_argument("--bag", type=pathlib.Path, default=None,
+                    help="also record every topic into this new rosbag2 directory (recorder node)")
+    ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: print(s, file=sys.stderr)) if a.json else print
     try:
-        result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate)
+        result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate, a.bag, a.storage)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2
@@ -356,6 +391,11 @@ def main(argv: list[str] | None = None) -> int:
           f"{m['overshoot_pct']:.2f} %, max |deflection| {m['max_abs_deflection_deg']:.2f} deg")
     print("modes: " + ", ".join(f"{x['freq_hz']:.2f} Hz @ {x['magnitude_db']:.1f} dB" for x in m["modes"]
                                 if x["freq_hz"] is not None))
+    if "bag" in r:
+        b = r["bag"]
+        print(f"bag {b['path']} ({b['storage']}): {b['joint_states_recorded']} joint states of "
+              f"{b['joint_states_published']} published; " +
+              ", ".join(f"{t} {n}" for t, n in b["messages"].items()))
     return 0
 
 

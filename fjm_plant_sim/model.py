@@ -228,3 +228,53 @@ class Sensor:
             th = self._q * round(th / self._q)
             al = self._q * round(al / self._q)
         return th, al, thd, ald
+
+
+class HubLimit:
+    """Driver-side hub-angle watchdog: beyond ``limit`` (rad) the motor gets 0 V until reset.
+
+    :meth:`gate` passes the voltage (V) to hold next unless the limit has
+    tripped: the first hub angle with ``|theta| > limit`` latches 0 V whatever
+    is commanded. :meth:`reset` clears the latch; if the hub is still beyond
+    the limit, only voltages driving it back toward 0 apply (positive voltage
+    moves theta positive) until it is within the limit again.
+    ``limit=None`` disables the watchdog.
+    """
+
+    def __init__(self, limit: float | None) -> None:
+        if limit is not None and not (math.isfinite(limit) and limit > 0.0):
+            raise ValueError(f"hub limit must be finite and > 0 rad or None, got {limit!r}")
+        self.limit = limit
+        self.tripped = False
+        self.recovering = False
+        self.trips = 0
+
+    def gate(self, theta: float, volts: float) -> float:
+        """Voltage (V) to hold after a sample with hub angle ``theta`` (rad) for a command ``volts``."""
+        lim = self.limit
+        if lim is None:
+            return volts
+        outside = not abs(theta) <= lim
+        if self.recovering and not outside:
+            self.recovering = False
+        if outside and not self.recovering and not self.tripped:
+            self.tripped = True
+            self.trips += 1
+        if self.tripped:
+            return 0.0
+        if self.recovering and not volts * theta < 0.0:
+            return 0.0
+        return volts
+
+    def reset(self, theta: float) -> tuple[bool, str]:
+        """Clear the latch after a sample with hub angle ``theta`` (rad); (success, message)."""
+        if self.limit is None:
+            return True, "no hub limit configured"
+        was = self.tripped
+        self.tripped = False
+        self.recovering = not abs(theta) <= self.limit
+        if self.recovering:
+            return True, (f"reset: hub at {math.degrees(theta):.1f} deg, beyond the "
+                          f"{math.degrees(self.limit):.1f} deg limit; only voltages toward 0 apply "
+                          f"until it is back within")
+        return True, "reset: latch cleared" if was else "reset: not tripped"

@@ -10,6 +10,10 @@ sample's stamp) and consumes ``/fjm/voltage_cmd``.
   published, and the newest command becomes the voltage for the next period
   if it arrived within ``command_timeout``, else 0 V (watchdog). A command thus
   acts one sample after the one it answers: the offline loop with ``delay=1``.
+* Hub-angle limit (both modes): a sample with ``|theta| > hub_limit_deg`` latches
+  0 V until ``/fjm/reset`` (``std_srvs/Trigger``) is called; after a reset with
+  the hub still beyond the limit only voltages toward 0 apply
+  (:class:`fjm_plant_sim.model.HubLimit`).
 * Lock-step mode: the node publishes ``/clock``; after each sample it waits
   for the command stamped with that sample, then advances one period with it
   (the offline loop with ``delay=0``). Without a command within
@@ -31,14 +35,17 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
 
 from fjm_control.nodes.common import (
     JOINT_NAMES, JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, declare_config,
     read_command, run_node, set_stamp_ns, stamp_ns,
 )
-from fjm_control.params import check, spec
+from fjm_control.params import check, spec, specs
 
-from .model import PROFILES, Plant, Sensor, profile
+from .model import PROFILES, HubLimit, Plant, Sensor, profile
+
+RESET = "/fjm/reset"
 
 
 STATS_WINDOW = 600_000
@@ -53,7 +60,8 @@ class PlantSimConfig:
     profile: str = spec("paper", choices=tuple(PROFILES), read_only=True, doc="plant profile")
     rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="sample rate")
     voltage_limit: float = spec(0.0, 0.0, 1e6, unit="V", read_only=True,
-                                doc="clamp on the applied voltage; 0 = the profile's (none for paper)")
+                                doc="clamp on the applied voltage; default and 0: the profile's "
+                                    "(10 V srv02, none paper)")
     command_timeout: float = spec(0.005, 1e-4, 10.0, unit="s", read_only=True,
                                   doc="real-time watchdog: older commands apply 0 V")
     lockstep: bool = spec(False, read_only=True, choices=(False, True),
@@ -69,6 +77,8 @@ class PlantSimConfig:
     wait_for_subscribers: int = spec(0, 0, 1000, read_only=True,
                                      doc="hold sample 0 until this many readers (and a command "
                                          "source) are matched")
+    hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
+                                doc="|hub angle| beyond this latches 0 V until /fjm/reset; 0 = off")
 
     def __post_init__(self) -> None:
         check(self)
@@ -79,19 +89,24 @@ class PlantSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("plant_sim")
-        self.config = c = declare_config(self, PlantSimConfig())
+        c = declare_config(self, PlantSimConfig(), skip=("voltage_limit",))
         prof = profile(c.profile)
+        c = declare_config(self, dataclasses.replace(c, voltage_limit=prof.voltage_limit or 0.0),
+                           skip=tuple(n for n in specs(c) if n != "voltage_limit"))
+        self.config = c
         self.dt = 1.0 / c.rate_hz
         self.dt_ns = int(round(1e9 / c.rate_hz))
         self.plant = Plant(prof, self.dt, voltage_limit=c.voltage_limit if c.voltage_limit > 0 else None)
         self.sensor = Sensor(prof.sensor)
+        self.hub = HubLimit(math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None)
+        self._theta = 0.0
         self.x: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.k = 0
         self.v_hold = 0.0
         self.finished = False
         self.n_samples = int(round(c.duration * c.rate_hz)) if c.duration > 0 else None
         self.bad = BadInputCounter(self)
-        self.stats = {"samples": 0, "watchdog_zero": 0, "late": 0, "lockstep_timeouts": 0}
+        self.stats = {"samples": 0, "watchdog_zero": 0, "late": 0, "lockstep_timeouts": 0, "hub_trips": 0}
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
         self._published: dict[int, float] = {}
         self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
@@ -102,6 +117,7 @@ class PlantSimNode(Node):
         self._msg.name = list(JOINT_NAMES)
         self.pub = self.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
         self.cmd_sub = self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS)
+        self.create_service(Trigger, RESET, self.on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if c.lockstep:
             self.clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
@@ -115,7 +131,8 @@ class PlantSimNode(Node):
             self.create_timer(self.dt, self.tick, clock=steady)
         self.get_logger().info(
             f"plant_sim: profile {c.profile}, {c.rate_hz:g} Hz, "
-            f"{'lock-step' if c.lockstep else 'real-time'}, limit {self.plant.voltage_limit} V"
+            f"{'lock-step' if c.lockstep else 'real-time'}, limit {self.plant.voltage_limit} V, "
+            f"hub limit {c.hub_limit_deg:g} deg"
         )
 
     def readers_ready(self) -> bool:
@@ -128,6 +145,7 @@ class PlantSimNode(Node):
 
     def publish_sample(self) -> None:
         th, al, thd, ald = self.x if self.sensor.exact else self.sensor(self.x)
+        self._theta = th
         msg = self._msg
         ns = self.stamp_ns(self.k)
         set_stamp_ns(msg.header.stamp, ns)
@@ -165,7 +183,7 @@ class PlantSimNode(Node):
 
     def advance(self, volts: float) -> None:
         """Hold ``volts`` (clamped) over one period, then publish the next sample."""
-        self.x = self.plant.step(self.x, volts)
+        self.x = self.plant.step(self.x, self.gate(volts))
         self.v_hold = self.plant.last_applied
         self.k += 1
         self.publish_sample()
@@ -212,9 +230,26 @@ class PlantSimNode(Node):
         else:
             self.stats["watchdog_zero"] += 1
             self.v_hold = 0.0
+        self.v_hold = self.gate(self.v_hold)
         self.k += 1
         if self.n_samples is not None and self.k >= self.n_samples:
             self.finished = True
+
+    def gate(self, volts: float) -> float:
+        """``volts`` through the hub-angle latch, for the newest published hub angle."""
+        was = self.hub.tripped
+        v = self.hub.gate(self._theta, volts)
+        if self.hub.tripped and not was:
+            self.stats["hub_trips"] += 1
+            self.get_logger().error(
+                f"hub at {math.degrees(self._theta):.1f} deg beyond the {self.config.hub_limit_deg:g} deg "
+                f"limit: 0 V until {RESET} is called")
+        return v
+
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self.hub.reset(self._theta)
+        self.get_logger().warning(response.message)
+        return response
 
     def summary(self) -> dict:
         """Counters and loop timing over the last :data:`STATS_WINDOW` samples: latency (sample
@@ -229,6 +264,7 @@ class PlantSimNode(Node):
         return out
 
     def on_exit(self) -> None:
+        self.finished = True
         summary = self.summary()
         self.get_logger().info(f"plant_sim stopping: {summary}")
         if self.stats_file:

@@ -1,0 +1,332 @@
+"""Rosbag2 bags of fjm runs: exact CDR written with ``rosbags``, any rosbag2 bag read back.
+
+Writing goes through the ``rosbags`` message classes and typestore, so the bytes
+are plain CDR (no middleware padding) and ``metadata.yaml`` carries topics,
+types, type hashes, offered QoS profiles, message counts and duration. MCAP is
+the default storage (as in current ROS 2), sqlite3 the option.
+
+Reading accepts a bag from this recorder or from ``ros2 bag record``: time is
+taken from the header stamps of the samples, never from the log (receive)
+times; joints are found by name; topics outside the graph are ignored;
+duplicate stamps (a lock-step plant re-sends a waiting sample) keep the last.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .reference import StepSchedule
+from .topics import (
+    CMD_PREFIX, JOINT_NAMES, JOINT_STATE_TYPE, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, SCHEDULE_TYPE,
+    TOPIC_TYPES, VOLTAGE_CMD,
+)
+
+STORAGES = ("mcap", "sqlite3")
+DISTROS = ("kilted", "jazzy", "humble")
+BAG_VERSION = {"kilted": 9, "jazzy": 8, "humble": 8}
+"""rosbag2 metadata version each distro's ``ros2 bag record`` writes (humble writes 5; the
+closest the library offers is 8, which humble's reader also accepts)."""
+
+
+class BagError(ValueError):
+    """A bag that cannot be written or read as asked; the message says why."""
+
+
+def _typestore(distro: str):
+    from rosbags.typesys import Stores, get_typestore
+
+    if distro not in DISTROS:
+        raise BagError(f"distro must be one of {', '.join(DISTROS)}, got {distro!r}")
+    return get_typestore(getattr(Stores, f"ROS2_{distro.upper()}"))
+
+
+@dataclasses.dataclass(frozen=True)
+class QosSpec:
+    """An offered QoS profile in ROS enum values (``rmw_qos_*_policy_t``); times in ns."""
+
+    history: int = 1
+    depth: int = 10
+    reliability: int = 1
+    durability: int = 2
+    deadline_ns: int = 0
+    lifespan_ns: int = 0
+    liveliness: int = 1
+    liveliness_lease_ns: int = 0
+    avoid_ros_namespace_conventions: bool = False
+
+    def to_rosbags(self):
+        from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+        def t(ns: int) -> QosTime:
+            sec, nsec = divmod(int(ns), 1_000_000_000)
+            return QosTime(sec, nsec)
+
+        return Qos(QosHistory(self.history), int(self.depth), QosReliability(self.reliability),
+                   QosDurability(self.durability), t(self.deadline_ns), t(self.lifespan_ns),
+                   QosLiveliness(self.liveliness), t(self.liveliness_lease_ns),
+                   bool(self.avoid_ros_namespace_conventions))
+
+
+LOOP_QOS_SPEC = QosSpec(history=1, depth=10, reliability=1, durability=2)
+LATCHED_QOS_SPEC = QosSpec(history=1, depth=1, reliability=1, durability=1)
+
+
+class BagWriter:
+    """Writes one rosbag2 bag; ``write_*`` take plain values, ``flush`` makes what was written
+    so far durable, ``close`` writes ``metadata.yaml``. An existing path is refused."""
+
+    def __init__(self, path: str | pathlib.Path, storage: str = "mcap", distro: str = "kilted") -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        if storage not in STORAGES:
+            raise BagError(f"storage must be one of {', '.join(STORAGES)}, got {storage!r}")
+        self.path = pathlib.Path(path)
+        if self.path.exists():
+            raise BagError(f"{self.path} exists already; a bag is never overwritten")
+        self.storage = storage
+        self.typestore = _typestore(distro)
+        t = self.typestore.types
+        self._JointState = t[JOINT_STATE_TYPE]
+        self._Header = t["std_msgs/msg/Header"]
+        self._Time = t["builtin_interfaces/msg/Time"]
+        self._MultiArray = t[SCHEDULE_TYPE]
+        self._Layout = t["std_msgs/msg/MultiArrayLayout"]
+        self._Dim = t["std_msgs/msg/MultiArrayDimension"]
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        self._writer = Writer(self.path, version=BAG_VERSION[distro], storage_plugin=plugin)
+        self._writer.open()
+        self._conns: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        self.closed = False
+
+    def add_topic(self, topic: str, msgtype: str, qos: Sequence[QosSpec] = ()) -> None:
+        """Declare ``topic``; ``qos`` are the publishers' offered profiles (for metadata.yaml)."""
+        if topic in self._conns:
+            return
+        self._conns[topic] = self._writer.add_connection(
+            topic, msgtype, typestore=self.typestore, offered_qos_profiles=[q.to_rosbags() for q in qos])
+        self.counts[topic] = 0
+
+    def has_topic(self, topic: str) -> bool:
+        return topic in self._conns
+
+    def write(self, topic: str, log_ns: int, msg: Any) -> None:
+        """Serialise a ``rosbags`` message object and store it at log time ``log_ns``."""
+        conn = self._conns.get(topic)
+        if conn is None:
+            raise BagError(f"topic {topic!r} was not added to the bag")
+        self._writer.write(conn, int(log_ns), self.typestore.serialize_cdr(msg, conn.msgtype))
+        self.counts[topic] += 1
+
+    def write_cdr(self, topic: str, log_ns: int, data: bytes) -> None:
+        """Store middleware CDR bytes re-encoded through the typestore: decoded into the library's
+        message class and serialised again, so padding the middleware left uninitialised is written
+        as zeros (exact CDR). Malformed bytes raise :class:`BagError`."""
+        conn = self._conns.get(topic)
+        if conn is None:
+            raise BagError(f"topic {topic!r} was not added to the bag")
+        try:
+            msg = self.typestore.deserialize_cdr(data, conn.msgtype)
+        except Exception as exc:
+            raise BagError(f"undecodable {conn.msgtype} on {topic}: {exc}") from None
+        self._writer.write(conn, int(log_ns), self.typestore.serialize_cdr(msg, conn.msgtype))
+        self.counts[topic] += 1
+
+    def joint_state(self, stamp_ns: int, names: Sequence[str], position: Sequence[float],
+                    velocity: Sequence[float], effort: Sequence[float], frame_id: str = "") -> Any:
+        """A ``sensor_msgs/JointState`` of the bag's typestore."""
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        return self._JointState(
+            header=self._Header(stamp=self._Time(sec=sec, nanosec=nsec), frame_id=frame_id),
+            name=list(names), position=np.ascontiguousarray(position, dtype=np.float64),
+            velocity=np.ascontiguousarray(velocity, dtype=np.float64),
+            effort=np.ascontiguousarray(effort, dtype=np.float64))
+
+    def multi_array(self, data: Sequence[float], dims: Iterable[tuple[str, int, int]] = (),
+                    data_offset: int = 0) -> Any:
+        """A ``std_msgs/Float64MultiArray`` of the bag's typestore; ``dims`` = (label, size, stride)."""
+        layout = self._Layout(dim=[self._Dim(label=l, size=int(s), stride=int(st)) for l, s, st in dims],
+                              data_offset=int(data_offset))
+        return self._MultiArray(layout=layout, data=np.ascontiguousarray(data, dtype=np.float64))
+
+    def flush(self) -> None:
+        """Push everything written so far to the file (an MCAP chunk, or an sqlite3 commit)."""
+        st = self._writer.storage
+        if self.closed or st is None:
+            return
+        if self.storage == "mcap":
+            if st.chunk.bio.tell():
+                st.close_chunk()
+            st.bio.flush()
+        else:
+            st.conn.commit()
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._writer.close()
+
+
+@dataclasses.dataclass
+class Series:
+    """Values of one topic keyed by header stamp (ns), sorted, one row per stamp."""
+
+    stamp_ns: np.ndarray
+    values: np.ndarray
+
+    @classmethod
+    def build(cls, rows: dict[int, Any], width: int | None = None) -> "Series":
+        keys = sorted(rows)
+        if not keys:
+            shape = (0,) if width is None else (0, width)
+            return cls(np.zeros(0, dtype=np.int64), np.zeros(shape))
+        return cls(np.array(keys, dtype=np.int64), np.array([rows[k] for k in keys], dtype=float))
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)
+
+
+@dataclasses.dataclass
+class BagRun:
+    """What a bag holds of an fjm run, in SI units (rad, rad/s, V; stamps in ns)."""
+
+    path: pathlib.Path
+    storage: str
+    topics: dict[str, tuple[str, int]]
+    joints: Series
+    """columns: theta, alpha, theta_dot, alpha_dot, applied voltage (effort[0] of the hub)"""
+    schedules: list[tuple[int, StepSchedule]]
+    shaped: Series
+    commands: dict[str, Series]
+    voltage_cmd: Series
+    unusable: dict[str, int]
+    duplicates: int
+
+    @property
+    def schedule(self) -> StepSchedule | None:
+        """The reference schedule in force (the last one published)."""
+        return self.schedules[-1][1] if self.schedules else None
+
+    @property
+    def scheme(self) -> str:
+        """The control scheme, from the topics present."""
+        if "nc_flc" in self.commands and len(self.commands["nc_flc"]):
+            return "pd_flc_flc"
+        if len(self.shaped):
+            return "pd_flc_is"
+        return "pd_flc"
+
+
+def _joint_row(msg: Any) -> tuple[float, ...]:
+    names = list(msg.name)
+    try:
+        ih, idf = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
+    except ValueError:
+        raise BagError("joint names") from None
+    n = len(names)
+    if len(msg.position) != n or len(msg.velocity) != n:
+        raise BagError("array lengths")
+    effort = float(msg.effort[ih]) if len(msg.effort) == n else math.nan
+    row = (float(msg.position[ih]), float(msg.position[idf]), float(msg.velocity[ih]),
+           float(msg.velocity[idf]), effort)
+    if not all(math.isfinite(v) for v in row[:4]):
+        raise BagError("non-finite values")
+    return row
+
+
+def _hub_value(msg: Any, field: str) -> float:
+    names = list(msg.name)
+    if JOINT_NAMES[0] not in names:
+        raise BagError("joint names")
+    i = names.index(JOINT_NAMES[0])
+    values = getattr(msg, field)
+    if len(values) <= i or not math.isfinite(float(values[i])):
+        raise BagError(f"{field} values")
+    return float(values[i])
+
+
+def _schedule(msg: Any) -> StepSchedule:
+    """``[t_0, r_0, t_1, r_1, ...]`` (s, rad) as the graph's nodes read it (0 rad before t_0)."""
+    data = [float(v) for v in msg.data]
+    if not data or len(data) % 2:
+        raise BagError("schedule layout")
+    try:
+        return StepSchedule(tuple(data[0::2]), tuple(data[1::2]))
+    except ValueError:
+        raise BagError("schedule values") from None
+
+
+def _stamp(msg: Any) -> int:
+    s = msg.header.stamp
+    return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+
+
+def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
+    """Read an fjm run from a rosbag2 directory (MCAP or sqlite3, any writer).
+
+    ``distro`` names the message definitions used when a bag carries none of its own."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise BagError(f"no bag at {path}")
+    if path.is_file():
+        path = path.parent
+    if not (path / "metadata.yaml").exists():
+        raise BagError(f"{path} has no metadata.yaml: not a closed rosbag2 bag (a recorder killed "
+                       "before closing leaves none; `ros2 bag reindex` can rebuild it)")
+    joints: dict[int, tuple[float, ...]] = {}
+    shaped: dict[int, float] = {}
+    cmds: dict[str, dict[int, float]] = {}
+    vcmd: dict[int, float] = {}
+    schedules: list[tuple[int, StepSchedule]] = []
+    unusable: dict[str, int] = {}
+    duplicates = 0
+    try:
+        reader = AnyReader([path], default_typestore=_typestore(distro))
+        reader.open()
+    except (AnyReaderError, OSError, KeyError, ValueError) as exc:
+        raise BagError(f"cannot open bag {path}: {exc}") from exc
+    try:
+        topics = {name: (info.msgtype or "", int(info.msgcount)) for name, info in reader.topics.items()}
+        storage = _storage_of(path)
+        wanted = [c for c in reader.connections if TOPIC_TYPES.get(c.topic) == c.msgtype
+                  or (c.topic.startswith(CMD_PREFIX) and c.msgtype == JOINT_STATE_TYPE)]
+        for conn, log_ns, raw in reader.messages(connections=wanted):
+            topic = conn.topic
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+                if topic == REFERENCE:
+                    schedules.append((int(log_ns), _schedule(msg)))
+                    continue
+                ns = _stamp(msg)
+                if topic == JOINT_STATES:
+                    row = _joint_row(msg)
+                    duplicates += ns in joints
+                    joints[ns] = row
+                elif topic == REFERENCE_SHAPED:
+                    shaped[ns] = _hub_value(msg, "position")
+                elif topic == VOLTAGE_CMD:
+                    vcmd[ns] = _hub_value(msg, "effort")
+                else:
+                    cmds.setdefault(topic[len(CMD_PREFIX):], {})[ns] = _hub_value(msg, "effort")
+            except (BagError, ValueError, AttributeError, TypeError) as exc:
+                key = f"{topic}: {exc}"
+                unusable[key] = unusable.get(key, 0) + 1
+    finally:
+        reader.close()
+    return BagRun(path, storage, topics, Series.build(joints, 5), schedules, Series.build(shaped),
+                  {k: Series.build(v) for k, v in cmds.items()}, Series.build(vcmd), unusable, duplicates)
+
+
+def _storage_of(path: pathlib.Path) -> str:
+    if any(path.glob("*.mcap")):
+        return "mcap"
+    if any(path.glob("*.db3")):
+        return "sqlite3"
+    return "unknown"

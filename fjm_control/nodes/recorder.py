@@ -1,0 +1,126 @@
+"""``recorder``: writes the fjm topics to a rosbag2 bag (MCAP by default) without a ROS install.
+
+Every message is taken as CDR bytes, decoded into the ``rosbags`` message class
+and serialised again by its typestore (exact CDR: the padding the middleware
+leaves uninitialised is written as zeros; no rclpy message object is built); the log
+time is the receive time on this node's clock, as ``ros2 bag record`` does, and
+readers take time from the header stamps. A topic enters the bag with its
+first message, with the QoS its publishers offer. The bag is flushed every
+``flush_period`` s and closed (``metadata.yaml`` written) on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import pathlib
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from ..bag import DISTROS, STORAGES, BagError, BagWriter, QosSpec
+from ..params import check, spec
+from ..topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
+from .common import LATCHED_QOS, declare_config, run_node
+
+RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+"""Loop topics: reliable like their publishers, with a deep reader history (2 s at 1 kHz) so a
+moment of delay in this process loses nothing."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RecorderConfig:
+    """Parameters of ``recorder`` (all structural, so read-only)."""
+
+    storage: str = spec("mcap", choices=STORAGES, read_only=True, doc="rosbag2 storage plugin")
+    distro: str = spec("kilted", choices=DISTROS, read_only=True,
+                       doc="message definitions and metadata version of the bag")
+    flush_period: float = spec(1.0, 0.01, 3600.0, unit="s", read_only=True,
+                               doc="write buffered messages to disk this often")
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+def _qos_spec(q) -> QosSpec:
+    return QosSpec(history=int(q.history), depth=int(q.depth), reliability=int(q.reliability),
+                   durability=int(q.durability), deadline_ns=int(q.deadline.nanoseconds),
+                   lifespan_ns=int(q.lifespan.nanoseconds), liveliness=int(q.liveliness),
+                   liveliness_lease_ns=int(q.liveliness_lease_duration.nanoseconds),
+                   avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
+
+
+def check_topics(topics: list[str]) -> dict[str, str]:
+    """Topic -> type for the requested topics; ValueError naming an unknown one."""
+    out = {}
+    for t in topics:
+        if t in TOPIC_TYPES:
+            out[t] = TOPIC_TYPES[t]
+        elif t.startswith(CMD_PREFIX) and len(t) > len(CMD_PREFIX):
+            out[t] = JOINT_STATE_TYPE
+        else:
+            raise ValueError(f"recorder.topics: {t!r} is not an fjm topic; allowed: "
+                             f"{', '.join(TOPIC_TYPES)} or {CMD_PREFIX}<controller>")
+    if not out:
+        raise ValueError("recorder.topics must name at least one topic")
+    return out
+
+
+class RecorderNode(Node):
+    """Records :data:`TOPIC_TYPES` (or the ``topics`` parameter) into the bag at ``output``."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        self.config = c = declare_config(self, RecorderConfig())
+        output = str(self.declare_parameter("output", "").value)
+        topics = list(self.declare_parameter("topics", list(TOPIC_TYPES)).value)
+        self.types = check_topics(topics)
+        out = output if output else datetime.datetime.now().strftime("fjm_%Y%m%d_%H%M%S")
+        try:
+            self.writer = BagWriter(pathlib.Path(out), c.storage, c.distro)
+        except BagError as exc:
+            raise ValueError(f"recorder.output: {exc}") from None
+        self.path = self.writer.path
+        self.undecodable = 0
+        for topic, msgtype in self.types.items():
+            cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORD_QOS)
+            self.create_subscription(cls, topic, self._callback(topic), qos, raw=True)
+        self.create_timer(c.flush_period, self.writer.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"recorder: {c.storage} bag {self.path}, topics {', '.join(self.types)}")
+
+    def _ensure(self, topic: str) -> None:
+        if not self.writer.has_topic(topic):
+            qos = [_qos_spec(i.qos_profile) for i in self.get_publishers_info_by_topic(topic)]
+            self.writer.add_topic(topic, self.types[topic], qos)
+
+    def _callback(self, topic: str):
+        w = self.writer
+        clock = self.get_clock()
+
+        def cb(data: bytes) -> None:
+            if w.closed:
+                return
+            self._ensure(topic)
+            try:
+                w.write_cdr(topic, clock.now().nanoseconds, data)
+            except BagError as exc:
+                self.undecodable += 1
+                if self.undecodable == 1 or self.undecodable % 1000 == 0:
+                    self.get_logger().warning(f"recorder: {exc} ({self.undecodable} so far)")
+        return cb
+
+    def on_exit(self) -> None:
+        self.writer.close()
+        self.get_logger().info(f"recorder: closed {self.path}; messages {self.writer.counts}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(RecorderNode, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

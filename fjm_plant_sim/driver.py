@@ -1,0 +1,263 @@
+"""``fjm_driver``: the template of a hardware driver, a managed (lifecycle) node around one device.
+
+It meets the contract of docs/hardware.md with any :class:`fjm_plant_sim.device.Device`
+(``device: sim`` is the plant model). Lifecycle:
+
+* configure: check the parameters against the device (a real device must have a
+  clamp and a hub limit), open the device (0 V);
+* activate: start the loop at ``rate_hz``: read, publish ``/fjm/joint_states``,
+  write the guarded newest command (clamp, ``command_timeout`` watchdog,
+  hub-angle latch);
+* deactivate: 0 V, loop stopped, device open; cleanup, shutdown, error: 0 V, device closed.
+
+``autostart`` (default) configures and activates at start-up; without it a
+lifecycle manager drives ``/fjm_driver/change_state``. A device failure or a
+non-finite reading sets 0 V and leaves the node unconfigured. SIGINT, SIGTERM
+and an exception in the loop all end at 0 V; a killed process cannot, which is
+what the DAQ's own watchdog is for (docs/hardware.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import time
+from typing import Any
+
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from fjm_control.nodes.common import (
+    JOINT_NAMES, JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, declare_config,
+    read_command, run_node, set_stamp_ns,
+)
+from fjm_control.params import check, spec
+
+from .device import DEVICES, Device, DeviceError, DriverCore, Guard, State, device_classes
+from .plant_sim import RESET
+
+SUCCESS = TransitionCallbackReturn.SUCCESS
+FAILURE = TransitionCallbackReturn.FAILURE
+
+
+def _device_names() -> tuple[str, ...]:
+    from importlib.metadata import entry_points
+
+    return tuple(dict.fromkeys([*DEVICES, *(ep.name for ep in entry_points(group="fjm.devices"))]))
+
+
+@dataclasses.dataclass(frozen=True)
+class DriverConfig:
+    """Parameters of ``fjm_driver``; structural, so read-only. The device's own are ``device.*``."""
+
+    device: str = spec("sim", choices=_device_names(), read_only=True,
+                       doc="device class: DEVICES or the fjm.devices entry points")
+    rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="sample rate")
+    voltage_limit: float = spec(10.0, 0.0, 1e6, unit="V", read_only=True,
+                                doc="clamp on the applied voltage; 0 = none (simulated devices only)")
+    command_timeout: float = spec(0.005, 1e-4, 1.0, unit="s", read_only=True,
+                                  doc="watchdog: a command older than this applies 0 V")
+    hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
+                                doc="|hub angle| beyond this latches 0 V until /fjm/reset; "
+                                    "0 = off (simulated devices only)")
+    autostart: bool = spec(True, choices=(False, True), read_only=True,
+                           doc="configure and activate at start-up")
+
+    def __post_init__(self) -> None:
+        check(self)
+
+
+class DriverNode(LifecycleNode):
+    """The driver template; ``device_cls``/``guard_cls`` replace the configured device and guard."""
+
+    def __init__(self, device_cls: type[Device] | None = None, guard_cls: type[Guard] = Guard) -> None:
+        super().__init__("fjm_driver")
+        self.config = c = declare_config(self, DriverConfig())
+        self.device_cls = device_cls if device_cls is not None else device_classes()[c.device]
+        self.device_config = declare_config(self, self.device_cls.Config(), prefix="device.")
+        self.guard_cls = guard_cls
+        self.period = 1.0 / c.rate_hz
+        self.core: DriverCore | None = None
+        self.bad = BadInputCounter(self)
+        self._msg = JointState()
+        self._msg.name = list(JOINT_NAMES)
+        self._last_ns = -1
+        self._epoch: tuple[int, float] | None = None
+        self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, LOOP_QOS)
+        self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS)
+        self.create_service(Trigger, RESET, self.on_reset)
+        self.timer = self.create_timer(self.period, self.tick)
+        self.timer.cancel()
+
+    def make_guard(self, device: Device) -> Guard:
+        """The guard for ``device``; ValueError naming the parameter if the set-up is unsafe."""
+        c = self.config
+        if not device.simulated:
+            if c.voltage_limit <= 0.0:
+                raise ValueError("voltage_limit = 0 (no clamp) is refused for a hardware device")
+            if c.hub_limit_deg <= 0.0:
+                raise ValueError("hub_limit_deg = 0 (no hub limit) is refused for a hardware device")
+        lim = device.output_limit
+        if lim is not None and c.voltage_limit > lim:
+            self.get_logger().warning(f"voltage_limit {c.voltage_limit:g} V exceeds the device's "
+                                      f"{lim:g} V: the device saturates first")
+        return self.guard_cls(c.voltage_limit if c.voltage_limit > 0 else None, c.command_timeout,
+                              math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None)
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        device = self.device_cls(self.device_config, self.period)
+        try:
+            guard = self.make_guard(device)
+            device.open()
+        except (ValueError, DeviceError) as exc:
+            self.get_logger().error(f"configure failed: {exc}")
+            try:
+                device.close()
+            except Exception:
+                pass
+            return FAILURE
+        self.core = DriverCore(device, guard)
+        c = self.config
+        self.get_logger().info(
+            f"configured: device {type(device).__name__}, {c.rate_hz:g} Hz, clamp "
+            f"{c.voltage_limit:g} V, watchdog {c.command_timeout * 1e3:g} ms, hub limit {c.hub_limit_deg:g} deg")
+        return SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.core.idle()
+        self._epoch = (self.get_clock().now().nanoseconds, time.monotonic())
+        self.timer.reset()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.timer.cancel()
+        if self.core is not None:
+            self.core.idle()
+            try:
+                self.core.device.write(0.0)
+            except Exception as exc:
+                self.get_logger().error(f"writing 0 V on deactivate failed: {exc}")
+        return super().on_deactivate(state)
+
+    def release(self) -> None:
+        """0 V and close the device, whatever state the node is in."""
+        self.timer.cancel()
+        if self.core is not None:
+            self.core.stop()
+            self.core = None
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.release()
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.release()
+        return SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.release()
+        return SUCCESS
+
+    def parse_command(self, msg: JointState) -> float:
+        """The voltage of a command message; BadMessage if unusable."""
+        return read_command(msg)
+
+    def on_command(self, msg: JointState) -> None:
+        try:
+            v = self.parse_command(msg)
+        except BadMessage as exc:
+            self.bad(str(exc))
+            return
+        if self.core is not None:
+            self.core.command(v, time.monotonic())
+
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.core is None:
+            response.success, response.message = False, "not configured"
+        else:
+            response.success, response.message = self.core.reset()
+        self.get_logger().warning(response.message)
+        return response
+
+    def stamp_now(self) -> int:
+        """Sampling instant (ns, ROS time base), from the steady clock: never goes backwards."""
+        ros0, mono0 = self._epoch
+        ns = max(ros0 + int((time.monotonic() - mono0) * 1e9), self._last_ns + 1)
+        self._last_ns = ns
+        return ns
+
+    def make_message(self, ns: int, state: State, held: float) -> JointState:
+        """The sample message: names [hub, deflection], effort = [held V, 0]."""
+        msg = self._msg
+        set_stamp_ns(msg.header.stamp, ns)
+        th, al, thd, ald = state
+        msg.position = [th, al]
+        msg.velocity = [thd, ald]
+        msg.effort = [held, 0.0]
+        return msg
+
+    def tick(self) -> None:
+        core = self.core
+        if core is None:
+            return
+        try:
+            ns = self.stamp_now()
+            state, held = core.sample()
+            if not all(-math.inf < v < math.inf for v in state):
+                raise DeviceError(f"non-finite reading {state}")
+        except DeviceError as exc:
+            self.fault(exc)
+            return
+        self.pub.publish(self.make_message(ns, state, held))
+        was = core.guard.hub.tripped
+        try:
+            core.actuate(time.monotonic())
+        except DeviceError as exc:
+            self.fault(exc)
+            return
+        if core.guard.hub.tripped and not was:
+            self.get_logger().error(
+                f"hub at {math.degrees(state[0]):.1f} deg beyond the {self.config.hub_limit_deg:g} deg "
+                f"limit: 0 V until {RESET} is called")
+
+    def fault(self, exc: Exception) -> None:
+        """Device failure in the loop: 0 V, close, end unconfigured."""
+        self.get_logger().error(f"device failure: {exc}; 0 V, device closed")
+        self.release()
+        self.trigger_deactivate()
+        self.trigger_cleanup()
+
+    def lifecycle_state(self) -> str:
+        return self._state_machine.current_state[1]
+
+    def on_exit(self) -> None:
+        stats = self.core.stats if self.core is not None else {}
+        if self.lifecycle_state() != "finalized":
+            self.trigger_shutdown()
+        self.get_logger().info(f"fjm_driver stopping at 0 V: {stats}, bad input {self.bad.counts}")
+
+    def destroy_node(self) -> Any:
+        self.release()
+        return super().destroy_node()
+
+
+def main(argv: list[str] | None = None, *, device_cls: type[Device] | None = None,
+         guard_cls: type[Guard] = Guard, node_cls: type[DriverNode] = DriverNode) -> int:
+    """Run the driver (or ``node_cls``) until SIGINT/SIGTERM; exit 2 if start-up fails."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+
+    def factory() -> DriverNode:
+        node = node_cls(device_cls=device_cls, guard_cls=guard_cls)
+        if node.config.autostart:
+            if node.trigger_configure() != SUCCESS or node.trigger_activate() != SUCCESS:
+                node.destroy_node()
+                raise ValueError("configure or activate failed (see the log above)")
+        return node
+
+    return run_node(factory, argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
