@@ -225,7 +225,8 @@ def _array(name: str, a: ArrayLike, n: int | None) -> FloatArray:
         raise ValueError(f"{name} and t must have the same length, got {arr.size} and {n}")
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
-        raise ValueError(f"{name} must be finite; {bad.size} non-finite samples, first at index {bad[0]}")
+        raise ValueError(
+            f"{name} must be finite; {bad.size} non-finite samples, first at index {bad[0]}")
     return arr
 
 
@@ -277,7 +278,7 @@ def _psd_peak(y: FloatArray, fs: float, fmin: float, fmax: float | None) -> tupl
         raise ValueError(f"no PSD bins between {fmin} and {hi} Hz")
     k = int(band[np.argmax(p[band])])
     med = float(np.median(p[band]))
-    ratio = float(p[k] / med) if med > 0.0 else math.inf
+    ratio = 0.0 if p[k] <= 0.0 else float(p[k] / med) if med > 0.0 else math.inf
     freq = float(f[k])
     if 0 < k < p.size - 1 and min(p[k - 1], p[k], p[k + 1]) > 0.0:
         a, b, c = np.log(p[k - 1 : k + 2])
@@ -287,7 +288,8 @@ def _psd_peak(y: FloatArray, fs: float, fmin: float, fmax: float | None) -> tupl
     return freq, ratio
 
 
-def _extrema(t: FloatArray, y: FloatArray, period: float, floor: float) -> tuple[FloatArray, FloatArray]:
+def _extrema(t: FloatArray, y: FloatArray, period: float, floor: float
+             ) -> tuple[FloatArray, FloatArray]:
     """Alternating extrema (times s, values) of y about its median, refined by parabolas over
     +-period/8 (none within that of the ends); stops at the first within ``floor`` of the median."""
     dt = float(t[1] - t[0])
@@ -421,7 +423,7 @@ def _window(t: FloatArray, alpha: FloatArray, theta: FloatArray | None, ref: Flo
             t_step = float(before[-1])
         elif ref is not None:
             t_step = float(t[0])
-            notes.append("the reference steps at or before the record start: step taken at its first sample")
+            notes.append("the reference steps at or before the record start: step taken there")
         else:
             m = t <= seg_end
             t_step = float(t[m][np.argmax(np.abs(alpha[m] - np.median(alpha[m])))])
@@ -476,9 +478,10 @@ def identify_mode(
     Window: from ``t_start`` if given, else ``skip`` s after the reference's last step
     before ``t_end`` (or after alpha's largest excursion without a reference), later if
     the hub (``theta`` with ``reference``) only then stays within :data:`HUB_BAND` of the
-    step; to ``t_end`` if given, else to the next step or the record end, cut where the
-    amplitude per period falls below :data:`TAIL_FRACTION` of its largest or
-    :data:`NOISE_FACTOR` times the noise. Raises ValueError for mismatched lengths,
+    step; to ``t_end`` if given, else to the next step or the record end; with ``trim``
+    cut where the amplitude per period falls below :data:`TAIL_FRACTION` of its largest
+    or :data:`NOISE_FACTOR` times the noise. Only the PSD peak in [``fmin``, ``fmax``] Hz
+    is considered. Raises ValueError for mismatched lengths,
     non-finite or non-increasing input, too short a window (< :data:`MIN_CYCLES` cycles),
     or no oscillation (no PSD peak 20 dB over the band, or a fit explaining < 50 %).
     """

@@ -7,6 +7,7 @@ the node files wire one core object each to their topics.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import signal
 import sys
@@ -44,6 +45,17 @@ LATCHED_QOS = QoSProfile(
 """Reference schedule: transient-local so a node started late still receives it; one message
 holds the whole schedule, so a reader never sees half of it."""
 
+MAX_ABS_ANGLE = 1e3
+"""rad: a position or reference beyond this (about 160 turns) is refused as "values out of range"."""
+MAX_ABS_RATE = 1e4
+"""rad/s: a measured rate beyond this is refused as "values out of range"."""
+MAX_ABS_VOLTAGE = 1e6
+"""V: the top of every voltage parameter's range; a command beyond it is refused as "values out
+of range" (so a sum of commands cannot overflow)."""
+MAX_STAMP_LEAD_NS = 1_000_000_000
+"""ns: a stamp further than this ahead of the receiving node's clock is refused as "stamp in the
+future" (it would otherwise make every later sample look old)."""
+
 
 def stamp_ns(stamp: Any) -> int:
     """A ``builtin_interfaces/Time`` in integer nanoseconds."""
@@ -59,20 +71,50 @@ class BadMessage(ValueError):
     """An incoming message that cannot be used; the string says why (a counter key)."""
 
 
-def read_joint_state(msg: JointState) -> tuple[float, float, float, float]:
-    """(theta, alpha, theta_dot, alpha_dot) from a plant sample, by joint name; BadMessage if unusable."""
-    try:
-        ih = msg.name.index("hub")
-        idf = msg.name.index("deflection")
-    except ValueError:
-        raise BadMessage("joint names") from None
-    n = len(msg.name)
-    if len(msg.position) != n or len(msg.velocity) != n:
-        raise BadMessage("array lengths")
-    vals = (msg.position[ih], msg.position[idf], msg.velocity[ih], msg.velocity[idf])
+def read_stamp(stamp: Any) -> int:
+    """A ``builtin_interfaces/Time`` in ns; BadMessage("stamp invalid") if negative or nanosec >= 1e9."""
+    if stamp.sec < 0 or stamp.nanosec >= 1_000_000_000:
+        raise BadMessage("stamp invalid")
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def check_lead(ns: int, now_ns: int) -> None:
+    """BadMessage("stamp in the future") if ``ns`` is more than :data:`MAX_STAMP_LEAD_NS` after ``now_ns``."""
+    if ns - now_ns > MAX_STAMP_LEAD_NS:
+        raise BadMessage("stamp in the future")
+
+
+def check_answer_stamp(ns: int, oldest: int | None, newest: int | None) -> None:
+    """BadMessage unless ``oldest <= ns <= newest`` (ns): a command must answer a sample already
+    published (``newest``, None before the first) and be no older than the last one used."""
+    if newest is None or ns > newest:
+        raise BadMessage("stamp in the future")
+    if oldest is not None and ns < oldest:
+        raise BadMessage("stamp going backwards")
+
+
+def _check_within(vals: Sequence[float], limit: float) -> None:
     if not all(-math.inf < v < math.inf for v in vals):
         raise BadMessage("non-finite values")
-    return vals
+    if not all(-limit <= v <= limit for v in vals):
+        raise BadMessage("values out of range")
+
+
+def read_joint_state(msg: JointState) -> tuple[float, float, float, float]:
+    """(theta, alpha, theta_dot, alpha_dot) (rad, rad/s) from a plant sample, by joint name (any
+    order, other joints ignored); BadMessage if unusable."""
+    names = msg.name
+    if names.count("hub") != 1 or names.count("deflection") != 1:
+        raise BadMessage("joint names")
+    n = len(names)
+    if len(msg.position) != n or len(msg.velocity) != n:
+        raise BadMessage("array lengths")
+    ih = names.index("hub")
+    idf = names.index("deflection")
+    pos, vel = msg.position, msg.velocity
+    _check_within((pos[ih], pos[idf]), MAX_ABS_ANGLE)
+    _check_within((vel[ih], vel[idf]), MAX_ABS_RATE)
+    return pos[ih], pos[idf], vel[ih], vel[idf]
 
 
 def read_command(msg: JointState) -> float:
@@ -80,8 +122,7 @@ def read_command(msg: JointState) -> float:
     if list(msg.name) != ["hub"] or len(msg.effort) != 1:
         raise BadMessage("command layout")
     v = msg.effort[0]
-    if not -math.inf < v < math.inf:
-        raise BadMessage("non-finite values")
+    _check_within((v,), MAX_ABS_VOLTAGE)
     return v
 
 
@@ -90,8 +131,7 @@ def read_reference(msg: JointState) -> float:
     if list(msg.name) != ["hub"] or len(msg.position) != 1:
         raise BadMessage("reference layout")
     v = msg.position[0]
-    if not -math.inf < v < math.inf:
-        raise BadMessage("non-finite values")
+    _check_within((v,), MAX_ABS_ANGLE)
     return v
 
 
@@ -112,9 +152,12 @@ def read_schedule(msg: Float64MultiArray) -> StepSchedule:
     if not data or len(data) % 2:
         raise BadMessage("schedule layout")
     try:
-        return StepSchedule(tuple(data[0::2]), tuple(data[1::2]))
+        schedule = StepSchedule(tuple(data[0::2]), tuple(data[1::2]))
     except ValueError:
         raise BadMessage("schedule values") from None
+    if not all(abs(v) <= MAX_ABS_ANGLE for v in schedule.values):
+        raise BadMessage("values out of range")
+    return schedule
 
 
 def hub_message(stamp: Any, position: float | None = None, effort: float | None = None) -> JointState:
@@ -138,12 +181,19 @@ class BadInputCounter:
         self.counts: dict[str, int] = {}
         self._last_warn = -math.inf
 
-    def __call__(self, kind: str) -> None:
+    def __call__(self, kind: str, detail: str = "") -> None:
+        """Count one message of ``kind`` (a fixed string: the counter key); ``detail`` only goes
+        into the warning."""
         self.counts[kind] = self.counts.get(kind, 0) + 1
         now = time.monotonic()
         if now - self._last_warn >= self.period:
             self._last_warn = now
-            self.node.get_logger().warning(f"dropped bad input ({kind}); totals {self.counts}")
+            more = f": {detail}" if detail else ""
+            self.node.get_logger().warning(f"dropped bad input ({kind}{more}); totals {self.counts}")
+
+    def report(self) -> str:
+        """The totals as one JSON object, for the exit log line ``bad input totals {...}``."""
+        return json.dumps(self.counts, sort_keys=True)
 
 
 def _descriptor(name: str, s: Spec) -> ParameterDescriptor:
@@ -260,12 +310,14 @@ class SampleDriven(Node):
     """Base of the nodes that answer each plant sample with one value stamped like the sample.
 
     Subclasses implement ``compute(stamp_ns, state, dt) -> value | None``
-    (None: an input is missing). Samples waiting for an input are queued in
-    order (at most ``max_waiting``, the oldest dropped) and answered by
+    (None: an input is missing) and may bound the answer with
+    :meth:`output_bound`. Samples waiting for an input are queued in order (at
+    most ``max_waiting``, the oldest dropped) and answered by
     :meth:`retry_pending` when the input arrives. A sample seen again (a
-    lock-step re-send) gets the cached answer; an older one is dropped; ``dt``
-    (s) is the stamp difference to the previous sample, or ``nominal_dt`` for
-    the first.
+    lock-step re-send) gets the cached answer; an older one, one stamped more
+    than :data:`MAX_STAMP_LEAD_NS` ahead of the node's clock and any unreadable
+    one are dropped and counted by kind; ``dt`` (s) is the stamp difference to
+    the previous answered sample, or ``nominal_dt`` for the first.
     """
 
     output_field = "effort"
@@ -275,6 +327,8 @@ class SampleDriven(Node):
         super().__init__(name)
         self.bad = BadInputCounter(self)
         self.nominal_dt = nominal_dt
+        self.answered = 0
+        self.schedule_reach = 0.0
         self.pub = self.create_publisher(JointState, out_topic, LOOP_QOS)
         self._last_ns: int | None = None
         self._last_out: JointState | None = None
@@ -283,6 +337,13 @@ class SampleDriven(Node):
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float | None:
         raise NotImplementedError
+
+    def output_bound(self) -> float:
+        """Largest |answer| the node may publish; answers are clamped to it (rounding only)."""
+        return math.inf
+
+    def now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
 
     def subscribe_schedule(self) -> None:
         """Follow the latched step schedule on ``/fjm/reference`` into ``self.schedule``."""
@@ -295,15 +356,18 @@ class SampleDriven(Node):
         except BadMessage as exc:
             self.bad(str(exc))
             return
+        self.schedule_reach = max(self.schedule_reach, abs(self.schedule.initial),
+                                  *(abs(v) for v in self.schedule.values))
         self.retry_pending()
 
     def on_sample(self, msg: JointState) -> None:
         try:
             state = read_joint_state(msg)
+            ns = read_stamp(msg.header.stamp)
+            check_lead(ns, self.now_ns())
         except BadMessage as exc:
             self.bad(str(exc))
             return
-        ns = stamp_ns(msg.header.stamp)
         last = self._waiting[-1][0] if self._waiting else self._last_ns
         if last is not None and ns <= last:
             if ns == self._last_ns and self._last_out is not None:
@@ -326,7 +390,7 @@ class SampleDriven(Node):
                 value = self.compute(ns, state, dt)
             except ValueError as exc:
                 self._waiting.pop(0)
-                self.bad(f"refused by the controller: {exc}")
+                self.bad("refused by the controller", str(exc))
                 continue
             if value is None:
                 return
@@ -334,6 +398,8 @@ class SampleDriven(Node):
             if not -math.inf < value < math.inf:
                 self.bad("non-finite output")
                 continue
+            bound = self.output_bound()
+            value = bound if value > bound else -bound if value < -bound else value
             self._last_ns = ns
             out = JointState()
             out.header.stamp = msg.header.stamp
@@ -341,3 +407,8 @@ class SampleDriven(Node):
             setattr(out, self.output_field, [value])
             self._last_out = out
             self.pub.publish(out)
+            self.answered += 1
+
+    def on_exit(self) -> None:
+        self.get_logger().info(f"{self.get_name()} stopping: {self.answered} samples answered, "
+                               f"bad input totals {self.bad.report()}")

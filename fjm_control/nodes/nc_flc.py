@@ -3,27 +3,45 @@
 Answers each ``/fjm/joint_states`` sample with a voltage on ``/fjm/cmd/nc_flc``
 stamped like the sample. Parameters are those of ``NCFLCConfig`` (defaults: the
 calibrated configuration; ``config/`` has the literal one); all can be
-changed live and apply from the next sample.
+changed live and apply from the next sample. Every answer is within
+``voltage_range`` (the output universe).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 from ..calibrated import NC_FLC_CALIBRATED
 from ..controllers import NCFLC
-from ..params import specs
+from ..params import check, spec, specs
 from .common import CMD_PREFIX, SampleDriven, declare_config, live_retune, run_node
+
+
+@dataclasses.dataclass(frozen=True)
+class NCFLCNodeConfig:
+    """Wiring of the ``nc_flc`` node (the controller's own parameters are NCFLCConfig)."""
+
+    rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True,
+                          doc="nominal sample rate (dt of the first sample)")
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 class NCFLCNode(SampleDriven):
     def __init__(self) -> None:
         super().__init__("nc_flc", CMD_PREFIX + "nc_flc")
-        rate = self.declare_parameter("rate_hz", 1000.0).value
-        if not (1.0 <= rate <= 20000.0):
-            raise ValueError(f"rate_hz = {rate!r} is out of range [1, 20000] Hz")
-        self.nominal_dt = 1.0 / rate
+        self.nominal_dt = 1.0 / declare_config(self, NCFLCNodeConfig()).rate_hz
         self.controller = NCFLC(declare_config(self, NC_FLC_CALIBRATED))
         live_retune(self, [n for n, s in specs(NC_FLC_CALIBRATED).items() if not s.nullable],
                     lambda ch: self.controller.retune(**ch))
+
+    def output_bound(self) -> float:
+        """The output universe, ``voltage_range``, or ``output_limit`` if smaller (V)."""
+        out = self.controller.engine.rulebase.output
+        bound = max(abs(out.lo), abs(out.hi))
+        lim = self.controller.config.output_limit
+        return min(bound, lim) if lim is not None else bound
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float:
         return self.controller(state[1], dt, state[3])

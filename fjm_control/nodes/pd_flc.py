@@ -8,6 +8,8 @@ its value for the same sample when it is there, else the newest older one
 uses a value from the future); ``wait_for_shaped`` waits for the sample's own
 value instead, as lock-step runs do. ``k1``, ``k2``,
 ``k3`` and ``rate`` can be changed live; they apply from the next sample.
+A shaped value stamped before the newest one held, or ahead of the node's
+clock, is refused; every answer is within ``|k3|`` times the output universe.
 """
 
 from __future__ import annotations
@@ -19,8 +21,8 @@ from sensor_msgs.msg import JointState
 from ..controllers import PDFLC, PDFLCConfig
 from ..params import check, spec, specs
 from .common import (
-    CMD_PREFIX, LOOP_QOS, REFERENCE_SHAPED, BadMessage, SampleDriven, declare_config, live_retune,
-    read_reference, run_node, stamp_ns,
+    CMD_PREFIX, LOOP_QOS, REFERENCE_SHAPED, BadMessage, SampleDriven, check_lead, declare_config,
+    live_retune, read_reference, read_stamp, run_node,
 )
 
 
@@ -46,6 +48,8 @@ class PDFLCNode(SampleDriven):
         wiring = declare_config(self, PDFLCNodeConfig())
         self.nominal_dt = 1.0 / wiring.rate_hz
         self.controller = PDFLC(declare_config(self, PDFLCConfig()))
+        out = self.controller.engine.rulebase.output
+        self.universe = max(abs(out.lo), abs(out.hi))
         live_retune(self, [n for n, s in specs(PDFLCConfig).items() if not s.nullable],
                     lambda ch: self.controller.retune(**ch))
         self.schedule = None
@@ -57,13 +61,23 @@ class PDFLCNode(SampleDriven):
         else:
             self.subscribe_schedule()
 
+    def output_bound(self) -> float:
+        """|k3| times the normalised output universe, or ``output_limit`` if smaller (V)."""
+        c = self.controller.config
+        bound = abs(c.k3) * self.universe
+        return min(bound, c.output_limit) if c.output_limit is not None else bound
+
     def on_shaped(self, msg: JointState) -> None:
         try:
             value = read_reference(msg)
+            ns = read_stamp(msg.header.stamp)
+            check_lead(ns, self.now_ns())
+            if self.shaped and ns < max(self.shaped):
+                raise BadMessage("stamp going backwards")
         except BadMessage as exc:
             self.bad(str(exc))
             return
-        self.shaped[stamp_ns(msg.header.stamp)] = value
+        self.shaped[ns] = value
         while len(self.shaped) > 64:
             del self.shaped[min(self.shaped)]
         self.retry_pending()

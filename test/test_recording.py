@@ -1,0 +1,174 @@
+"""The recorder and ``fjm run --bag`` as real processes; every bag read by two independent readers."""
+
+from __future__ import annotations
+
+import glob
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from fjm_control.bag import read_bag
+from fjm_control.report import analyse, model_modes
+from fjm_control.reproduce import run_all
+from fjm_control.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, VOLTAGE_CMD
+
+from rosgraph import BIN, Probe, env_for, new_domain
+
+METRIC_KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_deflection_deg")
+
+
+def mcap_messages(bag) -> dict[str, list]:
+    """Topic -> decoded messages, read with ``mcap`` + ``mcap-ros2-support`` (not rosbags)."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    out: dict[str, list] = {}
+    (path,) = glob.glob(str(bag / "*.mcap"))
+    with open(path, "rb") as f:
+        for _, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            out.setdefault(channel.topic, []).append(msg)
+    return out
+
+
+def _stop(proc: subprocess.Popen, log) -> None:
+    proc.send_signal(signal.SIGINT)
+    try:
+        assert proc.wait(timeout=20) == 0, log.read_text()
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        raise AssertionError("recorder did not stop on SIGINT:\n" + log.read_text())
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_recorder_stores_exactly_what_was_published(tmp_path, storage):
+    domain = new_domain()
+    env = env_for(domain, tmp_path)
+    bag = tmp_path / "bag"
+    log = tmp_path / "recorder.log"
+    proc = subprocess.Popen([str(BIN / "recorder"), "--ros-args", "-p", f"output:={bag}",
+                             "-p", f"storage:={storage}", "-p", "flush_period:=0.2"],
+                            env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from fjm_control.nodes.common import LATCHED_QOS, LOOP_QOS, hub_message, set_stamp_ns
+
+    probe = Probe(domain)
+    rng = np.random.default_rng(7)
+    sent: dict[str, list] = {JOINT_STATES: [], CMD_PREFIX + "pd_flc": [], VOLTAGE_CMD: []}
+    try:
+        pubs = {t: probe.node.create_publisher(JointState, t, LOOP_QOS) for t in sent}
+        ref = probe.node.create_publisher(Float64MultiArray, REFERENCE, LATCHED_QOS)
+        assert probe.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 30.0), \
+            log.read_text()
+        sched = Float64MultiArray()
+        sched.data = [0.0, 0.0, 12.5, 0.8726646259971648]
+        ref.publish(sched)
+        for k in range(1500):
+            ns = 1_765_000_000_000_000_000 + k * 1_000_000 + int(rng.integers(0, 999))
+            js = JointState()
+            set_stamp_ns(js.header.stamp, ns)
+            js.name = ["hub", "deflection"]
+            js.position, js.velocity = rng.normal(size=2).tolist(), rng.normal(size=2).tolist()
+            js.effort = [float(rng.normal() * 100), 0.0]
+            pubs[JOINT_STATES].publish(js)
+            sent[JOINT_STATES].append(js)
+            stamp = js.header.stamp
+            for t in (CMD_PREFIX + "pd_flc", VOLTAGE_CMD):
+                m = hub_message(stamp, effort=float(rng.normal() * 50))
+                pubs[t].publish(m)
+                sent[t].append(m)
+            if k % 50 == 0:
+                probe.executor.spin_once(timeout_sec=0.001)
+        probe.spin_until(lambda: False, 1.5)
+    finally:
+        _stop(proc, log)
+        probe.close()
+    r = read_bag(bag)
+    assert r.storage == storage
+    assert r.topics[JOINT_STATES][1] == 1500 and r.topics[REFERENCE][1] == 1
+    want = np.array([[*m.position, *m.velocity, m.effort[0]] for m in sent[JOINT_STATES]])
+    np.testing.assert_array_equal(r.joints.values, want)
+    np.testing.assert_array_equal(r.commands["pd_flc"].values, [m.effort[0] for m in sent[CMD_PREFIX + "pd_flc"]])
+    np.testing.assert_array_equal(r.voltage_cmd.values, [m.effort[0] for m in sent[VOLTAGE_CMD]])
+    assert r.schedule.times == (0.0, 12.5)
+    if storage == "mcap":
+        other = mcap_messages(bag)
+        assert {t: len(v) for t, v in other.items()} == {JOINT_STATES: 1500, CMD_PREFIX + "pd_flc": 1500,
+                                                         VOLTAGE_CMD: 1500, REFERENCE: 1}
+        for got, m in zip(other[JOINT_STATES], sent[JOINT_STATES]):
+            assert (got.header.stamp.sec, got.header.stamp.nanosec) == (m.header.stamp.sec, m.header.stamp.nanosec)
+            assert list(got.name) == list(m.name)
+            assert list(got.position) == list(m.position) and list(got.velocity) == list(m.velocity)
+            assert list(got.effort) == list(m.effort)
+        assert list(other[REFERENCE][0].data) == list(sched.data)
+    import yaml
+
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    qos = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+           for t in meta["topics_with_message_count"]}
+    assert qos[REFERENCE][0]["durability"] == "transient_local"
+    assert qos[JOINT_STATES][0]["reliability"] == "reliable"
+
+
+def test_recorder_refuses_bad_parameters_and_an_existing_bag(tmp_path):
+    env = env_for(new_domain(), tmp_path)
+    (tmp_path / "old").mkdir()
+    cases = [(["-p", "storage:=tape"], "storage"), (["-p", f"output:={tmp_path / 'old'}"], "exists already"),
+             (["-p", "topics:=[/fjm/nothing]"], "not an fjm topic"),
+             (["-p", "flush_period:=0.0"], "flush_period")]
+    for args, text in cases:
+        p = subprocess.run([str(BIN / "recorder"), "--ros-args", *args], env=env, capture_output=True,
+                           text=True, timeout=60)
+        assert p.returncode == 2, (args, p.stdout, p.stderr)
+        assert text in p.stderr, (args, p.stderr)
+    assert list((tmp_path / "old").iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def lockstep_bag(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("lockstep")
+    env = env_for(new_domain(), tmp)
+    bag = tmp / "bag"
+    p = subprocess.run([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--lockstep", "--duration", "5",
+                        "--bag", str(bag), "--out", str(tmp / "out"), "--json"],
+                       env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return bag, json.loads(p.stdout), np.load(tmp / "out" / "pd_flc_flc.npz")
+
+
+def test_a_recorded_lockstep_run_reports_the_metrics_of_fjm_reproduce(lockstep_bag):
+    bag, result, _ = lockstep_bag
+    summary = result["run"]["bag"]
+    assert summary["joint_states_missing"] == 0, summary
+    r = read_bag(bag)
+    got = analyse(r, model_modes(1e-3))["schemes"]["pd_flc_flc"]
+    _, want = run_all(duration=5.0)
+    want = want["pd_flc_flc"]
+    for k in METRIC_KEYS:
+        assert got[k] == pytest.approx(want[k], rel=1e-12, abs=1e-12), k
+    for a, b in zip(got["modes"], want["modes"]):
+        assert a["freq_hz"] == pytest.approx(b["freq_hz"], rel=1e-12)
+        assert a["magnitude_db"] == pytest.approx(b["magnitude_db"], rel=1e-9)
+
+
+def test_both_readers_decode_the_graph_bag_alike_and_as_the_graph_published(lockstep_bag):
+    bag, _, npz = lockstep_bag
+    r = read_bag(bag)
+    np.testing.assert_array_equal(r.joints.stamp_ns, npz["stamp_ns"])
+    np.testing.assert_array_equal(r.joints.values, npz["data"][:, [0, 1, 2, 3, 4]])
+    other = mcap_messages(bag)
+    assert {t: len(v) for t, v in other.items()} == {t: n for t, (_, n) in r.topics.items()}
+    rows = {}
+    for m in other[JOINT_STATES]:
+        rows[m.header.stamp.sec * 10**9 + m.header.stamp.nanosec] = (*m.position, *m.velocity, m.effort[0])
+    keys = sorted(rows)
+    np.testing.assert_array_equal(keys, r.joints.stamp_ns)
+    np.testing.assert_array_equal(np.array([rows[k] for k in keys]), r.joints.values)
+    nc = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m.effort[0] for m in other[CMD_PREFIX + "nc_flc"]}
+    np.testing.assert_array_equal([nc[k] for k in sorted(nc)], r.commands["nc_flc"].values)
