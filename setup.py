@@ -32,6 +32,7 @@ setup(
             "nc_flc = fjm_control.nodes.nc_flc:main",
             "mixer = fjm_control.nodes.mixer:main",
             "recorder = fjm_control.nodes.recorder:main",
+            "composed = fjm_control.nodes.composed:main",
         ],
     },
 )

@@ -14,10 +14,11 @@ arrays (t in s, alpha and theta in rad, reference in rad) and gets
   ``zvdd_shaper``; :func:`report_dict`: the whole result with stable JSON keys.
 
 Measured on the offline closed loop (``closed_loop.simulate("pd_flc")``, 50 deg step):
-on ``paper`` alpha decays as 2.96 Hz, zeta 0.069 (amplitude 0.12 rad at 0.5 s, halving
-every 0.5 s); on ``srv02`` the saturated PD-FLC holds the hub (its motion is ~1.5 % of
-alpha's) and alpha rings at 2.985 Hz, zeta 0.002. Neither is the open-loop mode
-(4.60 Hz / zeta 0.016 and 3.86 Hz / zeta 0.26).
+on ``paper`` alpha decays at 2.96 Hz, zeta 0.069 (0.12 rad at 0.5 s, halving every 0.5 s;
+the model's small-signal mode is 2.968 Hz, zeta 0.0667); on ``srv02`` the saturated PD-FLC
+holds the hub (its rms motion is 1.6 % of alpha's) and alpha rings at 2.985 Hz, zeta
+0.0023 (hub fixed: 3.006 Hz, zeta 0). Neither is the open-loop mode (4.60 Hz / zeta 0.016
+and 3.86 Hz / zeta 0.26).
 """
 
 from __future__ import annotations
@@ -62,8 +63,9 @@ FloatArray = NDArray[np.float64]
 _NAN = float("nan")
 
 SKIP_S = 0.5
-"""Time skipped after a step before the free oscillation is fitted (s). On ``paper`` the
-PD-FLC transient is over by then (fits starting 0.3-3 s later agree within 0.2 % in wn)."""
+"""Time skipped after a step before the free oscillation is fitted (s). On ``paper`` fits
+starting 0.5-3 s after the step agree within 0.15 % in wn and 0.003 in zeta (the mode is
+mildly amplitude-dependent); from 0.3 s wn is 0.2 % lower still."""
 HUB_BAND = 0.05
 """The window also waits until |theta - r| stays within this fraction of the step."""
 TAIL_FRACTION = 0.01
@@ -86,6 +88,8 @@ MODEL_PERTURBATION = 1e-7
 MODEL_HORIZON_S = 4.0
 MODEL_GROWTH_LIMIT = 1e3
 """Small-signal loop counts as unstable once a state grows past this multiple of the start."""
+SELF_SIMILAR = 1e-3
+"""Period and amplitude ratio of the last two small-signal cycles agree to this (paper: 1e-5)."""
 
 MODEL_CHECK_S = 5.0
 HUB_CHECK_FROM_S = 1.0
@@ -122,12 +126,16 @@ class MethodValue:
 class ModeEstimate:
     """Identified deflection mode. ``wn`` rad/s and ``zeta`` are the least-squares values.
 
-    ``wn_std``/``zeta_std`` (1-sigma) combine the fit covariance with the spread of the
-    other estimates (PSD peak, log decrement, the fits on each half of the window). The
-    PSD gives a frequency only: ``psd.wn`` is its damped frequency corrected with the
-    fitted zeta. ``t_start``/``t_end`` bound the window (s), ``t_step`` is the step it
-    follows (NaN if none), ``hub_ratio`` the rms of theta over that of alpha in the window
-    (NaN without theta; ~0 when the hub is held), ``noise_std`` the noise level (rad).
+    ``wn_std``/``zeta_std`` (1-sigma) combine the fit covariance (which ignores that the
+    residual is not white) in quadrature with the spread of the time-domain estimates: the
+    fit, the fits on each half of the window and the log decrement (it also catches an
+    amplitude-dependent mode). The PSD peak, resolution-limited, is a cross-check (a note
+    when it is more than half a 1/window bin from the fit) and gives a frequency only:
+    ``psd.wn`` is its damped frequency corrected with the fitted zeta. ``t_start`` and
+    ``t_end`` bound the window (s), ``t_step`` is the step it follows (NaN if none),
+    ``hub_ratio`` the rms of theta over that of alpha in the window (NaN without theta;
+    ~0 when the hub is held), ``noise_std`` the noise level (rad), ``cycles`` the number
+    of oscillation periods in the window.
     """
 
     wn: float
@@ -307,7 +315,7 @@ def _extrema(t: FloatArray, y: FloatArray, period: float, floor: float
             tv, yv = float(t[k]), float(y[k])
             if sign * a2 < 0.0:
                 xv = -a1 / (2.0 * a2)
-                if abs(xv) <= x[-1] - x[0]:
+                if abs(xv) <= x[-1]:
                     tv, yv = float(t[k] + xv), float(a0 - a1 * a1 / (4.0 * a2))
             found.append((tv, yv, int(sign)))
     found.sort()
@@ -329,7 +337,7 @@ def _extrema(t: FloatArray, y: FloatArray, period: float, floor: float
 def _line(x: FloatArray, y: FloatArray) -> tuple[float, float]:
     """Slope of a least-squares line and its standard error."""
     A = np.column_stack([x, np.ones_like(x)])
-    coef, res, *_ = np.linalg.lstsq(A, y, rcond=None)
+    coef = np.linalg.lstsq(A, y, rcond=None)[0]
     dof = x.size - 2
     s2 = float(np.sum((A @ coef - y) ** 2)) / dof if dof > 0 else _NAN
     cov = s2 * np.linalg.inv(A.T @ A)
@@ -538,13 +546,12 @@ def identify_mode(
     tw = tt[idx]
     tau = tw - tw[0]
     ld = _log_decrement(tw, y, period, NOISE_FACTOR * noise)
+    sigma0, wd0 = 0.0, 2.0 * math.pi * f0
     if ld is None:
         notes.append("log decrement: fewer than four extrema above the noise")
-        sigma0, wd0 = 0.0, 2.0 * math.pi * f0
-    else:
-        sigma0 = ld.zeta * ld.wn
-        wd0 = ld.wn * math.sqrt(max(1.0 - ld.zeta**2, 0.0))
-    p, cov, r2, rms = _damped_fit(tau, y, sigma0, wd0)
+    elif abs(ld.zeta) < 1.0:
+        sigma0, wd0 = ld.zeta * ld.wn, ld.wn * math.sqrt(1.0 - ld.zeta**2)
+    p, cov, r2, _ = _damped_fit(tau, y, sigma0, wd0)
     if not (r2 >= MIN_FIT_R2):
         raise ValueError(f"no oscillation: a damped sinusoid explains {r2:.0%} of alpha's "
                          f"variance in {start:.3f}-{end:.3f} s (need {MIN_FIT_R2:.0%})")
@@ -565,10 +572,15 @@ def identify_mode(
         notes.append("window too short for the half-window fits")
     wd_psd = 2.0 * math.pi * f0
     psd_mv = MethodValue(float(wd_psd / math.sqrt(1.0 - min(ls.zeta**2, 0.99))), _NAN)
-    wns = [ls.wn, psd_mv.wn] + [m.wn for m in subs] + ([ld.wn] if ld is not None else [])
-    zetas = [ls.zeta] + [m.zeta for m in subs] + ([ld.zeta] if ld is not None else [])
-    wn_std = math.hypot(ls.wn_std, float(np.std(wns, ddof=1)))
-    zeta_std = math.hypot(ls.zeta_std, float(np.std(zetas, ddof=1)) if len(zetas) > 1 else 0.0)
+    if abs(wd_psd - ls.wn * math.sqrt(1.0 - min(ls.zeta**2, 0.99))) > math.pi / (end - start):
+        notes.append(f"PSD peak {f0:.4g} Hz is more than half a bin (1/window) from the fit")
+    others = subs + ([ld] if ld is not None else [])
+    wns = [ls.wn] + [m.wn for m in others]
+    zetas = [ls.zeta] + [m.zeta for m in others]
+    spread_wn = float(np.std(wns, ddof=1)) if len(wns) > 1 else 0.0
+    spread_z = float(np.std(zetas, ddof=1)) if len(zetas) > 1 else 0.0
+    wn_std = math.hypot(ls.wn_std, spread_wn)
+    zeta_std = math.hypot(ls.zeta_std, spread_z)
     hub = _NAN
     if th is not None:
         sa = float(np.std(y))
@@ -676,7 +688,10 @@ def model_mode(
     recording's free oscillation shows. They are read off a run of the same loop as
     ``closed_loop.simulate`` (plant state, controller memory, ``delay`` samples of command
     delay, exact sensors, no voltage limit) from a ``perturbation`` rad deflection, at
-    successive maxima of alpha: wd = 2 pi / T, sigma = -ln(ratio) / T.
+    successive maxima of alpha: wd = 2 pi / T, sigma = -ln(ratio) / T; ``how`` states
+    whether the last two cycles agree to :data:`SELF_SIMILAR`. On ``paper`` this gives
+    2.968 Hz, zeta 0.0667; a central-difference Jacobian along the state axes would give
+    3.018 Hz, zeta 0.059, and the recording shows 2.964 Hz, zeta 0.069.
 
     If that run grows past :data:`MODEL_GROWTH_LIMIT` times its start (or the ratio is
     >= 1) the small-signal loop is unstable and cannot describe a recording; with a voltage
@@ -720,6 +735,8 @@ def model_mode(
         ratio = float(peaks[-1] / peaks[-2])
         if not ratio < 1.0 or peaks[-2] <= 0.0:
             unstable = f"deflection maxima grow (ratio {ratio:.4g} per cycle)"
+        drift = max(abs(period / (tk[-2] - tk[-3]) - 1.0),
+                    abs(ratio / (peaks[-2] / peaks[-3]) - 1.0))
     if unstable:
         if prof.voltage_limit is None:
             raise ValueError(
@@ -747,9 +764,11 @@ def model_mode(
     sigma = -math.log(ratio) / period
     wd = 2.0 * math.pi / period
     wn = math.hypot(wd, sigma)
-    how = (f"small signal: {scheme} loop from a {eps:g} rad deflection (homogeneous, "
-           f"self-similar decay), period {period:.6g} s and deflection ratio {ratio:.6g} per "
-           f"cycle at t = {tk[-1]:.3f} s")
+    similar = (f"self-similar: the last two cycles agree to {drift:.1e}" if drift < SELF_SIMILAR
+               else f"NOT self-similar within {horizon:g} s: the last two cycles differ by "
+                    f"{drift:.1e}")
+    how = (f"small signal: {scheme} loop from a {eps:g} rad deflection, period {period:.6g} s "
+           f"and deflection ratio {ratio:.6g} per cycle at t = {tk[-1]:.3f} s ({similar})")
     return ModelMode(wn, sigma / wn, "small_signal", how, wn0, z0, period, ratio)
 
 

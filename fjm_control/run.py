@@ -43,7 +43,24 @@ MODULES = {
     "nc_flc": "fjm_control.nodes.nc_flc",
     "mixer": "fjm_control.nodes.mixer",
     "recorder": "fjm_control.nodes.recorder",
+    "composed": "fjm_control.nodes.composed",
 }
+IDLE_READER = """
+import rclpy, signal
+from sensor_msgs.msg import JointState
+from fjm_control.nodes.common import JOINT_STATES, LOOP_QOS, make_executor
+rclpy.init()
+node = rclpy.create_node("idle_reader")
+node.create_subscription(JointState, JOINT_STATES, lambda m: None, LOOP_QOS)
+stop = []
+signal.signal(signal.SIGINT, lambda *a: stop.append(1))
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+ex = make_executor()
+ex.add_node(node)
+while not stop:
+    ex.spin_once(timeout_sec=0.1)
+"""
+"""A process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
 SAMPLE_READERS = ("zvdd_shaper", "pd_flc", "nc_flc")
 """Nodes that read every plant sample; with the reference node and the recorder, the plant
 waits for all of them before its first sample."""
@@ -91,8 +108,32 @@ def command(node: str) -> list[str]:
 
 def node_args(node: str, scheme: str, params: pathlib.Path, lockstep: bool, duration: float,
               logdir: pathlib.Path, rate_hz: float | None = None, bag: pathlib.Path | None = None,
-              storage: str = "mcap") -> list[str]:
+              storage: str = "mcap", extra_params: tuple[pathlib.Path, ...] = ()) -> list[str]:
     args = ["--ros-args", "--params-file", str(params)]
+    for extra in extra_params:
+        args += ["--params-file", str(extra)]
+    for k, v in node_sets(node, scheme, lockstep, duration, logdir, rate_hz, bag, storage).items():
+        args += ["-p", f"{k}:={v}"]
+    return args
+
+
+def composed_args(scheme: str, params: pathlib.Path, lockstep: bool, duration: float,
+                  logdir: pathlib.Path, rate_hz: float | None = None,
+                  extra_params: tuple[pathlib.Path, ...] = ()) -> list[str]:
+    """Arguments of the ``composed`` entry point: each node's settings prefixed with its name."""
+    args = ["--scheme", scheme, "--ros-args", "--params-file", str(params)]
+    for extra in extra_params:
+        args += ["--params-file", str(extra)]
+    for node in NODES[scheme]:
+        for k, v in node_sets(node, scheme, lockstep, duration, logdir, rate_hz).items():
+            args += ["-p", f"{node}:{k}:={v}"]
+    return args
+
+
+def node_sets(node: str, scheme: str, lockstep: bool, duration: float, logdir: pathlib.Path,
+              rate_hz: float | None = None, bag: pathlib.Path | None = None,
+              storage: str = "mcap") -> dict[str, str]:
+    """Parameters ``fjm run`` sets on ``node`` over its parameter file."""
     sets: dict[str, str] = {}
     if node == "recorder":
         sets |= {"output": str(bag), "storage": storage}
@@ -115,9 +156,7 @@ def node_args(node: str, scheme: str, params: pathlib.Path, lockstep: bool, dura
             sets["start_delay"] = "0.0"
     elif node == "reference":
         sets["start_delay"] = repr(REALTIME_LEAD_S)
-    for k, v in sets.items():
-        args += ["-p", f"{k}:={v}"]
-    return args
+    return sets
 
 
 @dataclass
@@ -213,11 +252,15 @@ def ros_env() -> dict[str, str]:
 
 def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | None,
         out: pathlib.Path | None, log=print, rate_hz: float | None = None,
-        bag: pathlib.Path | None = None, storage: str = "mcap") -> dict:
+        bag: pathlib.Path | None = None, storage: str = "mcap", composed: bool = False,
+        idle_readers: int = 0, extra_params: tuple[pathlib.Path, ...] = ()) -> dict:
     """Run one scheme and return ``{"schemes": {scheme: metrics}, "run": {...}}``.
 
     ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz); ``bag`` also
-    records every topic with the ``recorder`` node into that (new) rosbag2 directory."""
+    records every topic with the ``recorder`` node into that (new) rosbag2 directory;
+    ``composed`` runs the scheme's nodes in one process (the ``composed`` entry point);
+    ``idle_readers`` adds that many processes that only subscribe to the joint states;
+    ``extra_params`` are parameter files applied over the scheme's (later ones win)."""
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
     if not (0.0 < duration < 1e6):
@@ -225,6 +268,9 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     params = params if params is not None else config_file(scheme)
     if not params.exists():
         raise ValueError(f"parameter file {params} does not exist")
+    for extra in extra_params:
+        if not pathlib.Path(extra).exists():
+            raise ValueError(f"parameter file {extra} does not exist")
     if bag is not None and bag.exists():
         raise ValueError(f"bag {bag} exists already; a bag is never overwritten")
     if storage not in ("mcap", "sqlite3"):
@@ -251,20 +297,30 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             return
         if procs:
             return
-        for name in NODES[scheme] + (("recorder",) if bag is not None else ()):
+        launches = {name: command(name) + node_args(name, scheme, params, lockstep, duration, logdir,
+                                                    rate_hz, bag, storage, extra_params)
+                    for name in NODES[scheme]}
+        if composed:
+            launches = {"composed": command("composed") + composed_args(scheme, params, lockstep, duration,
+                                                                        logdir, rate_hz, extra_params)}
+        if bag is not None:
+            launches["recorder"] = command("recorder") + node_args("recorder", scheme, params, lockstep,
+                                                                   duration, logdir, rate_hz, bag, storage)
+        for i in range(idle_readers):
+            launches[f"idle_reader_{i}"] = [sys.executable, "-c", IDLE_READER]
+        for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
-            procs[name] = subprocess.Popen(
-                command(name) + node_args(name, scheme, params, lockstep, duration, logdir, rate_hz,
-                                          bag, storage),
-                stdout=f, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+            procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env,
+                                           start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
             f"nodes {', '.join(procs)}; logs in {logdir}")
 
     def done(r: Recording) -> bool:
-        if any(p.poll() is not None for n, p in procs.items() if n != "plant_sim"):
+        if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed")):
             return True
         if lockstep:
-            return len(r.samples) >= n_expected or procs["plant_sim"].poll() is not None
+            plant = procs.get("plant_sim", procs.get("composed"))
+            return len(r.samples) >= n_expected or plant.poll() is not None
         step = _step_time_ns(r)
         return step is not None and r.last_ns is not None and r.last_ns >= step + int(duration * 1e9)
 
@@ -364,17 +420,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=5.0, help="seconds of response after the step")
     ap.add_argument("--lockstep", action="store_true",
                     help="advance the plant only on each sample's command (sim time)")
-    ap.add_argument("--params", type=pathlib.Path, default=None, help="ROS parameter file to use")
+    ap.add_argument("--params", type=pathlib.Path, default=None,
+                    help="ROS parameter file to use instead of the scheme's")
+    ap.add_argument("--params-file", type=pathlib.Path, action="append", default=[], dest="extra_params",
+                    help="parameter file applied over the scheme's (repeatable; e.g. from fjm identify)")
     ap.add_argument("--rate", type=float, default=None, help="sample rate in Hz (default: the file's, 1000)")
     ap.add_argument("--out", type=pathlib.Path, default=None, help="directory for logs and the recording")
     ap.add_argument("--bag", type=pathlib.Path, default=None,
                     help="also record every topic into this new rosbag2 directory (recorder node)")
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage")
+    ap.add_argument("--composed", action="store_true",
+                    help="run the scheme's nodes in one process on one executor")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: print(s, file=sys.stderr)) if a.json else print
     try:
-        result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate, a.bag, a.storage)
+        result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate, a.bag, a.storage,
+                     a.composed, extra_params=tuple(a.extra_params))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2
