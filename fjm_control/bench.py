@@ -30,6 +30,21 @@ of the repeats, as simulated seconds per wall second.
 * ``offline.wall_s.<scheme>``, ``offline.realtime_factor_per_scheme.<scheme>``;
 * ``offline.realtime_factor``: the slowest scheme, simulated s per wall s;
 * ``offline.realtime_factor_all``: the three schemes run back to back.
+
+(c)-(e) The live PD-FLC-FLC graph through ``fjm run`` in real time at 1 kHz, in
+each configuration of :data:`VARIANTS` (separate processes or ``composed`` in
+one process; SCHED_FIFO and locked memory; frozen GC), then separate processes
+at 1, 2 and 5 kHz and with 1, 2, 4 extra idle JointState readers. Figures come
+from the plant (its loop statistics) and /proc (CPU after the first second):
+
+* ``graph.*`` (separate processes, default settings) and ``composed.*``:
+  ``rate_hz``, ``latency_us.{p50,p99,max}`` (sample published -> the command
+  answering it received), ``jitter_us.{p50,p99,max}`` (|tick interval - period|),
+  ``stale_samples`` (no fresh command: 0 V applied), ``late_samples``,
+  ``cpu_pct.<process>``, ``cpu_pct_total`` (100 = one core), ``response``;
+* ``variants.<name>.*``: the same for every configuration measured;
+* ``scaling.rate.<hz>.*``, ``scaling.idle_readers.<n>.*``: the same;
+* ``settings.machine``: CPU model, cores, kernel, Python.
 """
 
 from __future__ import annotations
@@ -62,10 +77,30 @@ class Settings:
     sk_inputs: int
     sk_repeats: int
     offline_repeats: int
+    graph_s: float
+    scale_s: float
+    variants: tuple[str, ...]
 
 
-FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3)
-QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2)
+FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
+                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_realtime", "separate_gc_freeze",
+                                                      "separate_realtime_gc_freeze", "composed",
+                                                      "composed_realtime"))
+QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
+                 graph_s=3.0, scale_s=2.0, variants=("separate", "composed"))
+
+GRAPH_SCHEME = "pd_flc_flc"
+VARIANTS: dict[str, dict] = {
+    "separate": {},
+    "separate_realtime": {"realtime": True},
+    "separate_gc_freeze": {"gc_mode": "freeze"},
+    "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
+    "composed": {"composed": True},
+    "composed_realtime": {"composed": True, "realtime": True},
+}
+"""Live-graph configurations measured side by side (``fjm run`` keyword arguments)."""
+RATES_HZ = (1000.0, 2000.0, 5000.0)
+IDLE_READERS = (1, 2, 4)
 
 
 def rule_bases() -> dict[str, RuleBase]:
@@ -208,6 +243,54 @@ def bench_offline(cfg: Settings) -> dict:
     }
 
 
+def graph_figures(result: dict) -> dict:
+    """The loop figures of one ``fjm run`` result (plant statistics, CPU per process)."""
+    r = result["run"]
+    p = r.get("plant", {})
+    cpu = {n: v for n, v in r.get("cpu_pct", {}).items() if not n.startswith("idle_reader")}
+    return {
+        "rate_hz": p.get("rate_hz"), "samples": p.get("samples"),
+        "latency_us": p.get("latency_us"), "jitter_us": p.get("jitter_us"),
+        "stale_samples": p.get("watchdog_zero"), "late_samples": p.get("late"),
+        "cpu_pct": cpu, "cpu_pct_total": sum(cpu.values()) if cpu else None,
+        "response": result["schemes"][GRAPH_SCHEME],
+    }
+
+
+def _live(duration: float, **kw) -> dict:
+    from .run import run as run_graph
+
+    return graph_figures(run_graph(GRAPH_SCHEME, duration, False, None, None, log=lambda s: None, **kw))
+
+
+def bench_graph(cfg: Settings) -> dict:
+    """Parts (c)-(d): the PD-FLC-FLC graph in real time at 1 kHz in each configuration."""
+    return {name: _live(cfg.graph_s, **VARIANTS[name]) for name in cfg.variants}
+
+
+def bench_scaling(cfg: Settings) -> dict:
+    """Part (e): separate processes at 1, 2 and 5 kHz, and at 1 kHz with idle extra readers."""
+    return {"rate": {f"{r:g}": _live(cfg.scale_s, rate_hz=r) for r in RATES_HZ},
+            "idle_readers": {str(n): _live(cfg.scale_s, idle_readers=n) for n in IDLE_READERS}}
+
+
+def _pcts(d: dict | None) -> str:
+    if not d:
+        return f"{'-':>7} {'-':>7} {'-':>7}"
+    return f"{d['p50']:>7.0f} {d['p99']:>7.0f} {d['max']:>7.0f}"
+
+
+def graph_table(rows: dict[str, dict], label: str) -> list[str]:
+    lines = [f"  {label:<28} {'rate Hz':>8} {'lat p50':>7} {'p99':>7} {'max':>7} {'jit p50':>7} {'p99':>7} "
+             f"{'max':>7} {'stale':>6} {'late %':>7} {'CPU %':>6}"]
+    for name, g in rows.items():
+        late = 100.0 * g["late_samples"] / g["samples"] if g.get("samples") else float("nan")
+        lines.append(f"  {name:<28} {g['rate_hz'] or float('nan'):>8.1f} {_pcts(g['latency_us'])} "
+                     f"{_pcts(g['jitter_us'])} {g['stale_samples'] if g['stale_samples'] is not None else '-':>6} "
+                     f"{late:>7.1f} {g['cpu_pct_total'] or float('nan'):>6.0f}")
+    return lines
+
+
 def report(res: dict) -> str:
     """Human-readable tables of a :func:`run` result."""
     fz = res["fuzzy"]
@@ -237,25 +320,61 @@ def report(res: dict) -> str:
         lines.append(f"  {s:<11} {off['wall_s'][s]:>8.3f} {off['realtime_factor_per_scheme'][s]:>15.1f}")
     lines.append(f"  {'all three':<11} {sum(off['wall_s'].values()):>8.3f} {off['realtime_factor_all']:>15.1f}")
     lines.append(f"  realtime_factor (slowest scheme): {off['realtime_factor']:.1f}")
+    if "variants" in res:
+        s = res["settings"]
+        lines += ["", f"Live graph, {GRAPH_SCHEME}, real time, {s['graph_s']:g} s after the step "
+                      "(latency: sample published -> its command received by the plant; jitter: |tick "
+                      "interval - period|; us; stale: samples with no fresh command, 0 V)"]
+        lines += graph_table(res["variants"], "configuration")
+        for name, g in res["variants"].items():
+            per = ", ".join(f"{n} {v:.0f}" for n, v in g["cpu_pct"].items())
+            lines.append(f"    {name}: CPU % per process: {per}")
+        sc = res["scaling"]
+        lines += ["", f"Scaling, separate processes, {s['scale_s']:g} s each"]
+        lines += graph_table({f"{k} Hz": v for k, v in sc["rate"].items()}, "sample rate")
+        lines += graph_table({f"+{k} idle reader(s)": v for k, v in sc["idle_readers"].items()}, "1 kHz with")
     return "\n".join(lines)
 
 
-def run(quick: bool = False) -> dict:
-    """Both parts; the returned dict is what ``--json`` prints."""
+def run(quick: bool = False, live: bool = True) -> dict:
+    """Every part (``live=False``: without the ROS graph); the returned dict is what ``--json`` prints."""
     cfg = QUICK if quick else FULL
     t0 = time.perf_counter()
-    res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES)},
+    res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "machine": machine()},
            "fuzzy": bench_fuzzy(cfg), "offline": bench_offline(cfg)}
+    if live:
+        res["variants"] = bench_graph(cfg)
+        res["graph"] = res["variants"]["separate"]
+        res["composed"] = res["variants"]["composed"]
+        res["scaling"] = bench_scaling(cfg)
     res["settings"]["wall_s_total"] = time.perf_counter() - t0
     return res
 
 
+def machine() -> dict:
+    """CPU model, core count, kernel and Python of this machine."""
+    import os
+    import platform
+
+    model = ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": model, "cores": os.cpu_count(), "kernel": platform.release(),
+            "python": platform.python_version()}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fjm_control.bench", description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer repeats (< 20 s)")
+    parser.add_argument("--quick", action="store_true", help="shortened runs for CI (about 2 min); no pass/fail on timing")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--no-graph", action="store_true", help="skip the live ROS graph parts")
     args = parser.parse_args(argv)
-    res = run(quick=args.quick)
+    res = run(quick=args.quick, live=not args.no_graph)
     if args.json:
         json.dump(res, sys.stdout, indent=2, sort_keys=True)
         sys.stdout.write("\n")

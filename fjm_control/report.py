@@ -153,14 +153,14 @@ def write_figures(run: BagRun, result: dict, out: pathlib.Path) -> list[pathlib.
         if "modes" not in row:
             continue
         f, p = deflection_psd(t[keep], x[keep, 1])
-        sel = f <= 25.0
+        sel = (f >= 0.3) & (f <= 25.0)
         line, = ax.plot(f[sel], p[sel], lw=1, label=f"step {row['step']} ({row['from_deg']:.0f}→"
                                                      f"{row['to_deg']:.0f}°)")
         for m in row["modes"]:
             if m["freq_hz"] is not None and m["magnitude_db"] is not None:
                 ax.plot(m["freq_hz"], m["magnitude_db"], "v", color=line.get_color())
                 ax.annotate(f"{m['freq_hz']:.2f} Hz", (m["freq_hz"], m["magnitude_db"]),
-                            textcoords="offset points", xytext=(4, 6), fontsize="x-small")
+                            textcoords="offset points", xytext=(4, 6 + 9 * row["step"]), fontsize="x-small")
     finish(fig, ax, "deflection_psd.png", "PSD of α (dB re 1 deg²/Hz)", "frequency (Hz)")
 
     fig = Figure(figsize=(8, 4))

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .closed_loop import SCHEMES
+from .realtime import ENV as REALTIME_ENV, GC_ENV
 
 NODES = {
     "pd_flc": ("plant_sim", "reference", "pd_flc", "mixer"),
@@ -64,6 +65,9 @@ while not stop:
 SAMPLE_READERS = ("zvdd_shaper", "pd_flc", "nc_flc")
 """Nodes that read every plant sample; with the reference node and the recorder, the plant
 waits for all of them before its first sample."""
+RT_PRIORITY = {"plant_sim": 60, "composed": 60, "recorder": 40, "default": 50}
+"""SCHED_FIFO priorities with ``--realtime``: the sample clock above the controllers, the
+recorder below them (it must keep up, not preempt the loop)."""
 RECORDER_DRAIN_S = 0.5
 """After the other nodes have stopped, the recorder gets this long to take in what is in flight."""
 REALTIME_LEAD_S = 4.0
@@ -253,14 +257,17 @@ def ros_env() -> dict[str, str]:
 def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | None,
         out: pathlib.Path | None, log=print, rate_hz: float | None = None,
         bag: pathlib.Path | None = None, storage: str = "mcap", composed: bool = False,
-        idle_readers: int = 0, extra_params: tuple[pathlib.Path, ...] = ()) -> dict:
+        idle_readers: int = 0, extra_params: tuple[pathlib.Path, ...] = (), realtime: bool = False,
+        gc_mode: str | None = None) -> dict:
     """Run one scheme and return ``{"schemes": {scheme: metrics}, "run": {...}}``.
 
     ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz); ``bag`` also
     records every topic with the ``recorder`` node into that (new) rosbag2 directory;
     ``composed`` runs the scheme's nodes in one process (the ``composed`` entry point);
     ``idle_readers`` adds that many processes that only subscribe to the joint states;
-    ``extra_params`` are parameter files applied over the scheme's (later ones win)."""
+    ``extra_params`` are parameter files applied over the scheme's (later ones win);
+    ``realtime`` asks for SCHED_FIFO and locked memory in every node (:data:`RT_PRIORITY`),
+    ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/realtime.py``)."""
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
     if not (0.0 < duration < 1e6):
@@ -310,7 +317,12 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             launches[f"idle_reader_{i}"] = [sys.executable, "-c", IDLE_READER]
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
-            procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env,
+            penv = dict(env)
+            if realtime and not name.startswith("idle_reader"):
+                penv[REALTIME_ENV] = str(RT_PRIORITY.get(name, RT_PRIORITY["default"]))
+            if gc_mode is not None:
+                penv[GC_ENV] = gc_mode
+            procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
                                            start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
             f"nodes {', '.join(procs)}; logs in {logdir}")
@@ -431,12 +443,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage")
     ap.add_argument("--composed", action="store_true",
                     help="run the scheme's nodes in one process on one executor")
+    ap.add_argument("--realtime", action="store_true",
+                    help="ask for SCHED_FIFO and locked memory in every node (warns where refused)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: print(s, file=sys.stderr)) if a.json else print
     try:
         result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate, a.bag, a.storage,
-                     a.composed, extra_params=tuple(a.extra_params))
+                     a.composed, extra_params=tuple(a.extra_params), realtime=a.realtime)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2

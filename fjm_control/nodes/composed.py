@@ -18,6 +18,7 @@ from typing import Any
 
 import rclpy
 
+from ..realtime import from_environment
 from .common import make_executor
 
 CLASSES = {
@@ -64,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"composed: {exc}", file=sys.stderr)
             return 2
+        for refused in from_environment():
+            nodes[0].get_logger().warning(f"real-time request refused: {refused}")
         ex = make_executor()
         for node in nodes:
             ex.add_node(node)
