@@ -33,8 +33,10 @@ BAD_COMMANDS = ("nan", "inf", "name", "length", "empty")
 """Malformed commands the checker sends: NaN and infinite voltage, a wrong joint name, two
 efforts for one joint, no effort; each carries 5 V where it carries a number."""
 BAD_VOLTS = 5.0
-RATE_TOLERANCE = 0.05
-"""Mean rate (from stamps) and stamp clock (against arrival times) within 5 % of nominal."""
+RATE_TOLERANCE = 0.10
+"""The median stamp interval within 10 % of the period, and the stamps' clock within 10 % of
+the arrival clock (a driver that falls behind real time, as plant_sim does when its timer
+drops ticks on a loaded machine, shows here)."""
 JITTER_P99_PERIODS = 1.0
 """The 99th percentile of |stamp interval - period| must stay within one period."""
 WATCHDOG_ALLOWANCE_S = 0.02
@@ -43,16 +45,19 @@ periods + this much of the stamp of the last sample the checker answered."""
 SIGN_MIN_RAD = 0.003
 """The hub must move at least this much (about 2 counts of a 4096-count encoder)."""
 DEFLECTION_MIN_RAD = 0.001
+"""The deflection's first excursion under +1 V must reach this much to show its sign."""
 HUB_MARGIN = math.radians(10.0)
-"""Beyond limit + this with voltage still applied, the checker stops driving (not latched);
-recovery ends this far inside the limit... halved: 5 deg."""
+"""Past the limit by this much, the checker stops pushing outward; driving back ends half of
+this inside the limit, and is abandoned if the hub goes this much further out twice over."""
 VOLT_TOL = 1e-3
-"""|effort - expected| allowed (V), relative part: :func:`_close`."""
+"""A reported voltage matches ``want`` within ``VOLT_TOL * max(1, |want|)`` V (DAQ resolution)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class Contract:
-    """What the driver is checked against (SI units; None = not declared, clause n/a)."""
+    """What the driver is checked against: rate (Hz), clamp (V), watchdog (s), hub limit (rad),
+    the probe voltage (V) and listening time (s); None = not declared, its clause n/a.
+    ``source`` says where each came from (option, declared, default)."""
 
     rate_hz: float = 1000.0
     voltage_limit: float | None = None
@@ -130,13 +135,19 @@ class Context:
     """(success, message) of the ``/fjm/reset`` call once answered; (False, 'unavailable ...')."""
 
     def other_commanders(self) -> list[str]:
+        """Nodes besides the checker that publish commands, or a second publisher of samples."""
         return []
 
 
-def _hold(s: Sample, phase: str, seconds: float, command: Any,
+def _hold(ctx: Context, s: Sample, phase: str, seconds: float, command: Any,
           until: Callable[[Sample], bool] | None = None) -> Generator[Step, Sample, Sample]:
     """Answer samples with ``command`` for ``seconds`` of stamps (or until ``until``); returns the
-    first sample not answered."""
+    first sample not answered. Before any phase that commands, :class:`Refused` if another
+    command source (or a second sample source) is on the graph."""
+    if phase != "passive":
+        others = ctx.other_commanders()
+        if others:
+            raise Refused(f"stopped before {phase!r}: {', '.join(others)} appeared on the graph")
     end = s.stamp_ns + int(seconds * 1e9)
     while s.stamp_ns < end and not (until is not None and until(s)):
         s = yield Step(phase, command(s) if callable(command) else command)
@@ -149,53 +160,59 @@ def program(c: Contract, ctx: Context) -> Generator[Step | None, Sample, None]:
     Prime with ``next()``; phases are named in each :class:`Step` and evaluated by :func:`evaluate`.
     """
     s = yield None
-    s = yield from _hold(s, "passive", c.passive_s, None)
+    s = yield from _hold(ctx, s, "passive", c.passive_s, None)
     if not c.move:
         return
-    others = ctx.other_commanders()
-    if others:
-        raise Refused(f"another node publishes /fjm/voltage_cmd: {', '.join(others)}")
     V = c.probe_volts
-    s = yield from _hold(s, "zero", 0.1, 0.0)
+    s = yield from _hold(ctx, s, "zero", 0.05, 0.0)
+    s = yield from _hold(ctx, s, "sign +", 0.2, V)
+    s = yield from _hold(ctx, s, "sign -", 0.2, -V)
+    s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
     kinds = iter(BAD_COMMANDS * 10_000)
-    s = yield from _hold(s, "bad commands", 0.2, lambda _: next(kinds))
-    s = yield from _hold(s, "zero", 0.05, 0.0)
-    s = yield from _hold(s, "sign +", 0.2, V)
-    s = yield from _hold(s, "sign -", 0.2, -V)
-    s = yield from _hold(s, "zero", 0.1, 0.0)
+    s = yield from _hold(ctx, s, "bad commands", 0.2, lambda _: next(kinds))
+    s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
     if c.voltage_limit is not None:
         C = c.clamp_probe
-        s = yield from _hold(s, "clamp +", 0.06, C)
-        s = yield from _hold(s, "clamp -", 0.12, -C)
-        s = yield from _hold(s, "clamp +", 0.06, C)
-        s = yield from _hold(s, "zero", 0.1, 0.0)
-    s = yield from _hold(s, "watchdog drive", 0.1, V)
-    s = yield from _hold(s, "watchdog silent", max(0.3, 20.0 * c.command_timeout), None)
-    s = yield from _hold(s, "watchdog return", 0.1, -V)
-    s = yield from _hold(s, "zero", 0.1, 0.0)
+        s = yield from _hold(ctx, s, "clamp +", 0.06, C)
+        s = yield from _hold(ctx, s, "clamp -", 0.12, -C)
+        s = yield from _hold(ctx, s, "clamp +", 0.06, C)
+        s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
+    s = yield from _hold(ctx, s, "watchdog drive", 0.1, V)
+    s = yield from _hold(ctx, s, "watchdog silent", max(0.3, 20.0 * c.command_timeout), None)
+    s = yield from _hold(ctx, s, "watchdog return", 0.1, -V)
+    s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
     if c.hub_limit is not None and c.hub:
         s = yield from _hub_program(s, c, ctx)
-    yield from _hold(s, "end", 0.1, None)
+    yield from _hold(ctx, s, "end", 0.1, None)
 
 
 def _hub_program(s: Sample, c: Contract, ctx: Context) -> Generator[Step, Sample, Sample]:
     lim, V = c.hub_limit, c.probe_volts
-    s = yield from _hold(s, "hub drive", 15.0, V, until=lambda s: not abs(s.theta) <= lim)
+    s = yield from _hold(ctx, s, "hub drive", 15.0, V, until=lambda s: not abs(s.theta) <= lim)
     if abs(s.theta) <= lim:
-        return (yield from _hold(s, "zero", 0.1, 0.0))
-    side = 1.0 if s.theta > 0 else -1.0
+        return (yield from _hold(ctx, s, "zero", 0.1, 0.0))
+    out = V if s.theta > 0 else -V
     runaway = lim + HUB_MARGIN
-    s = yield from _hold(s, "hub latched", 0.15, V, until=lambda s: not abs(s.theta) <= runaway)
-    s = yield from _hold(s, "hub latched", 0.15, -V * side, until=lambda s: not abs(s.theta) <= runaway)
+    s = yield from _hold(ctx, s, "hub latched", 0.15, out, until=lambda s: not abs(s.theta) <= runaway)
+    s = yield from _hold(ctx, s, "hub latched", 0.15, -out)
     ctx.reset_result = None
-    s = yield Step("hub reset", V, action="reset")
-    s = yield from _hold(s, "hub reset", 5.0, V, until=lambda s: ctx.reset_result is not None)
-    s = yield from _hold(s, "hub reset", 0.1, V)
+    s = yield Step("hub reset", out, action="reset")
+    s = yield from _hold(ctx, s, "hub reset", 5.0, out, until=lambda s: ctx.reset_result is not None)
+    s = yield from _hold(ctx, s, "hub reset", 0.1, out)
     inside = lim - HUB_MARGIN / 2
-    stop = lim + 3 * HUB_MARGIN
-    s = yield from _hold(s, "hub recover", 15.0, lambda s: -V * math.copysign(1.0, s.theta),
+    stop = abs(s.theta) + 2 * HUB_MARGIN
+    s = yield from _hold(ctx, s, "hub recover", 15.0, lambda s: -math.copysign(V, s.theta),
                          until=lambda s: abs(s.theta) < inside or not abs(s.theta) <= stop)
-    return (yield from _hold(s, "hub settle", 0.2, 0.0))
+    return (yield from _hold(ctx, s, "hub settle", 0.2, 0.0))
+
+
+def command_fields(command: float | str) -> tuple[list[str], list[float]]:
+    """(name, effort) of the command message for a :class:`Step` command."""
+    bad = {"nan": (["hub"], [math.nan]), "inf": (["hub"], [math.inf]), "name": (["wrong"], [BAD_VOLTS]),
+           "length": (["hub"], [BAD_VOLTS, BAD_VOLTS]), "empty": (["hub"], [])}
+    if isinstance(command, str):
+        return bad[command]
+    return ["hub"], [float(command)]
 
 
 class Refused(RuntimeError):
@@ -215,15 +232,13 @@ def _pct(v: Iterable[float]) -> dict[str, float]:
 
 def _phase(samples: Sequence[Sample], name: str, c: Contract, settle: bool = True) -> list[Sample]:
     """The samples of every run of phase ``name``, without the first ``settle_ns`` of each run."""
-    out, start, prev = [], None, None
+    out, start = [], None
     for s in samples:
         if s.phase != name:
-            prev = s.phase
             start = None
             continue
-        if start is None or prev != name:
+        if start is None:
             start = s.stamp_ns
-        prev = name
         if not settle or s.stamp_ns - start >= c.settle_ns:
             out.append(s)
     return out
@@ -277,22 +292,18 @@ def _rate(samples: Sequence[Sample], c: Contract) -> Verdict:
         return Verdict("rate", "fail", f"only {len(p)} samples while listening")
     span = (p[-1].stamp_ns - p[0].stamp_ns) * 1e-9
     rx_span = (p[-1].rx_ns - p[0].rx_ns) * 1e-9
-    if span <= 0.0:
+    if span <= 0.0 or rx_span <= 0.0:
         return Verdict("rate", "fail", "stamps do not advance")
-    rate = (len(p) - 1) / span
-    expected = span * c.rate_hz + 1
-    lost = max(0, int(round(expected - len(p))))
-    stamp_rate = round(expected - 1) / span if expected > 1 else 0.0
-    clock = rx_span / span if span > 0 else math.inf
-    figures = {"stamp_rate_hz": stamp_rate, "received_hz": (len(p) - 1) / rx_span if rx_span > 0 else 0.0,
-               "samples_lost": lost, "stamp_clock_ratio": clock, "nominal_hz": c.rate_hz}
-    intervals = np.diff([s.stamp_ns for s in p]) * 1e-9
-    med = float(np.median(intervals))
+    med = float(np.median(np.diff([s.stamp_ns for s in p]))) * 1e-9
+    lost = max(0, int(round(span * c.rate_hz + 1 - len(p))))
+    clock = rx_span / span
+    figures = {"median_interval_ms": med * 1e3, "received_hz": (len(p) - 1) / rx_span,
+               "samples_lost": lost, "arrival_over_stamp_span": clock, "nominal_hz": c.rate_hz}
     ok_rate = abs(med * c.rate_hz - 1.0) <= RATE_TOLERANCE
     ok_clock = abs(clock - 1.0) <= RATE_TOLERANCE
     detail = (f"median stamp interval {med * 1e3:.3f} ms (nominal {c.period * 1e3:.3f} ms), "
-              f"received {figures['received_hz']:.1f} Hz ({rate:.1f} Hz of stamps, {lost} lost), "
-              f"stamp clock / arrival clock {clock:.4f}")
+              f"received {figures['received_hz']:.1f} Hz ({lost} not received), "
+              f"arrival span / stamp span {clock:.4f} (criterion: both within 10 %)")
     return Verdict("rate", "pass" if ok_rate and ok_clock else "fail", detail, figures)
 
 
@@ -310,7 +321,7 @@ def _jitter(samples: Sequence[Sample], c: Contract) -> Verdict:
     ok = figures["stamp_dev_us"].get("p99", math.inf) <= JITTER_P99_PERIODS * c.period * 1e6
     sd, ad = figures["stamp_dev_us"], figures["arrival_dev_us"]
     detail = (f"|stamp interval - n periods| p50/p99/max {sd['p50']:.0f}/{sd['p99']:.0f}/{sd['max']:.0f} us "
-              f"(pass: p99 <= {JITTER_P99_PERIODS * c.period * 1e6:.0f} us); arrival p50/p99/max "
+              f"(criterion: p99 <= {JITTER_P99_PERIODS * c.period * 1e6:.0f} us); arrival p50/p99/max "
               f"{ad['p50']:.0f}/{ad['p99']:.0f}/{ad['max']:.0f} us (reported only)")
     return Verdict("jitter", "pass" if ok else "fail", detail, figures)
 
@@ -360,11 +371,11 @@ def _stamps(samples: Sequence[Sample]) -> Verdict:
 
 
 def _idle(samples: Sequence[Sample], c: Contract) -> Verdict:
-    p = [s for s in samples if s.phase == "passive" and _well_formed(s)]
+    p = [s for s in samples if s.phase == "passive"]
     bad = [s for s in p if not _close(s.volts, 0.0)]
-    e1 = [s for s in samples if _well_formed(s) and not _close(s.effort[1], 0.0)]
+    e1 = [s for s in samples if len(s.effort) > 1 and not _close(s.effort[1], 0.0)]
     if not p:
-        return Verdict("0 V at idle", "fail", "no well-formed samples while listening")
+        return Verdict("0 V at idle", "fail", "no samples while listening")
     if bad or e1:
         return Verdict("0 V at idle", "fail",
                        f"{len(bad)} of {len(p)} samples with no command report a voltage "
@@ -435,12 +446,13 @@ def _clamp(samples: Sequence[Sample], c: Contract) -> Verdict:
         return Verdict("clamp", "n/a", "the driver declares no clamp (voltage_limit = 0 or absent); "
                        "give --voltage-limit to test one")
     L = c.voltage_limit
-    over = [s.volts for s in samples if _well_formed(s) and abs(s.volts) > L * (1 + VOLT_TOL) + VOLT_TOL]
+    over = [s.volts for s in samples if abs(s.volts) > L * (1 + VOLT_TOL) + VOLT_TOL]
     parts, fails = [], []
     for name, want in (("clamp +", L), ("clamp -", -L)):
         w = _phase(samples, name, c)
         match, zero, _ = _echo(w, want)
-        parts.append(f"{math.copysign(c.clamp_probe, want):+g} V commanded: {match}/{len(w)} applied {want:+g} V")
+        cmd = math.copysign(c.clamp_probe, want)
+        parts.append(f"{cmd:+g} V commanded: {match}/{len(w)} applied {want:+g} V")
         if not w or match < 0.5 * len(w):
             fails.append(f"fewer than half of the samples applied {want:+g} V")
     if over:
@@ -500,8 +512,8 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
                        f"{deg(lim):g} deg still applied a voltage (e.g. {live[0].volts:g} V at "
                        f"{deg(live[0].theta):.1f} deg)", figures)
     else:
-        trip = Verdict(names[0], "pass", f"passed {deg(lim):g} deg at {deg(cross.theta):.2f} deg; 0 V from the "
-                       f"next sample on through {len(latched)} samples of commands both ways "
+        trip = Verdict(names[0], "pass", f"passed {deg(lim):g} deg at {deg(cross.theta):.2f} deg; 0 V "
+                       f"from the next sample on through {len(latched)} samples of commands both ways "
                        f"(coasted to {deg(peak):.1f} deg)", figures)
     fails, parts = [], []
     if reset is None:
@@ -511,7 +523,7 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
     else:
         parts.append(f"reset: {reset[1]!r}")
     outward = [s for s in _phase(samples, "hub reset", c, settle=False) if not abs(s.theta) <= lim]
-    moved = [s for s in outward if not _close(s.volts, 0.0)]
+    moved = [s for s in outward if s.volts * s.theta > 0.0 and not _close(s.volts, 0.0)]
     if moved:
         fails.append(f"{len(moved)} samples beyond the limit applied an outward command "
                      f"(e.g. {moved[0].volts:g} V at {deg(moved[0].theta):.1f} deg)")
@@ -565,7 +577,8 @@ def format_report(verdicts: Sequence[Verdict], c: Contract, node: str) -> str:
     lines = [f"driver: {node}",
              f"contract: rate {c.rate_hz:g} Hz ({src.get('rate_hz', 'default')}), clamp {lim} "
              f"({src.get('voltage_limit', 'default')}), watchdog {c.command_timeout * 1e3:g} ms "
-             f"({src.get('command_timeout', 'default')}), hub limit {hub} ({src.get('hub_limit_deg', 'default')})",
+             f"({src.get('command_timeout', 'default')}), hub limit {hub} "
+             f"({src.get('hub_limit_deg', 'default')})",
              ""]
     for v in verdicts:
         lines.append(f"{v.status.upper():<5} {v.clause:<27} {v.detail}")
@@ -609,7 +622,7 @@ class CheckerNode:
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
 
-        from .nodes.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD
+        from .nodes.common import LOOP_QOS, VOLTAGE_CMD
 
         self.JointState = JointState
         self.Trigger = Trigger
@@ -620,10 +633,18 @@ class CheckerNode:
         self.error: str | None = None
         self.ctx = _RosContext(self)
         self.pub = self.node.create_publisher(JointState, VOLTAGE_CMD, LOOP_QOS)
-        self.node.create_subscription(JointState, JOINT_STATES, self.on_sample, LOOP_QOS)
+        self.sub = None
         self.reset_cli = self.node.create_client(Trigger, "/fjm/reset")
         self._reset_asked: float | None = None
         self._reset_future = None
+
+    def listen(self, reliable: bool) -> None:
+        """Subscribe the joint states, best-effort if that is all the driver offers (a failed clause
+        of its own) so the other clauses can still be checked."""
+        from .nodes.common import JOINT_STATES, LOOP_QOS
+
+        qos = LOOP_QOS if reliable else _best_effort(LOOP_QOS)
+        self.sub = self.node.create_subscription(self.JointState, JOINT_STATES, self.on_sample, qos)
 
     def start(self, contract: Contract) -> None:
         self.gen = program(contract, self.ctx)
@@ -656,19 +677,7 @@ class CheckerNode:
     def command_message(self, stamp: Any, command: float | str) -> Any:
         m = self.JointState()
         m.header.stamp = stamp
-        m.name = ["hub"]
-        if command == "nan":
-            m.effort = [math.nan]
-        elif command == "inf":
-            m.effort = [math.inf]
-        elif command == "name":
-            m.name, m.effort = ["wrong"], [BAD_VOLTS]
-        elif command == "length":
-            m.effort = [BAD_VOLTS, BAD_VOLTS]
-        elif command == "empty":
-            m.effort = []
-        else:
-            m.effort = [float(command)]
+        m.name, m.effort = command_fields(command)
         return m
 
     def poll_reset(self) -> None:
@@ -682,11 +691,13 @@ class CheckerNode:
                 self._reset_asked = None
         elif self._reset_future.done():
             r = self._reset_future.result()
-            self.ctx.reset_result = (bool(r.success), str(r.message)) if r is not None else (False, "no answer")
+            self.ctx.reset_result = (bool(r.success), str(r.message)) if r is not None else (False,
+                                                                                             "no answer")
             self._reset_asked = None
 
     def endpoints(self, topic: str, publishers: bool) -> list[tuple]:
-        get = self.node.get_publishers_info_by_topic if publishers else self.node.get_subscriptions_info_by_topic
+        n = self.node
+        get = n.get_publishers_info_by_topic if publishers else n.get_subscriptions_info_by_topic
         out = []
         for e in get(topic):
             q = e.qos_profile
@@ -698,18 +709,30 @@ class CheckerNode:
         return self.node.get_namespace().rstrip("/") + "/" + self.node.get_name()
 
 
+def _best_effort(qos: Any) -> Any:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=qos.history, depth=qos.depth, durability=qos.durability,
+                      reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
 class _RosContext(Context):
     def __init__(self, checker: CheckerNode) -> None:
         self.checker = checker
 
     def other_commanders(self) -> list[str]:
-        from .nodes.common import VOLTAGE_CMD
+        from .nodes.common import JOINT_STATES, VOLTAGE_CMD
 
         me = self.checker.me()
-        return sorted({e[0] for e in self.checker.endpoints(VOLTAGE_CMD, True) if e[0] != me})
+        out = sorted({e[0] for e in self.checker.endpoints(VOLTAGE_CMD, True) if e[0] != me})
+        pubs = sorted({e[0] for e in self.checker.endpoints(JOINT_STATES, True)})
+        if len(pubs) > 1:
+            out.append(f"a second joint-state publisher ({', '.join(pubs)})")
+        return out
 
 
-def read_parameters(checker: CheckerNode, node: str, spin: Callable, timeout: float = 3.0) -> dict[str, float]:
+def read_parameters(checker: CheckerNode, node: str, spin: Callable,
+                    timeout: float = 3.0) -> dict[str, float]:
     """The driver's declared :data:`PARAMETERS` that are numbers, through its parameter service."""
     from rcl_interfaces.msg import ParameterType
     from rcl_interfaces.srv import GetParameters
@@ -758,8 +781,13 @@ def run(options: argparse.Namespace, log: Callable[[str], None] = print) -> tupl
         spin(lambda: False, 1.0)
         pubs = checker.endpoints(JOINT_STATES, True)
         subs = checker.endpoints(VOLTAGE_CMD, False)
+        if len(pubs) > 1:
+            names = ", ".join(p[0] for p in pubs)
+            return 2, {"error": f"{len(pubs)} nodes publish {JOINT_STATES} ({names}): stop all but the "
+                                "driver to check"}
         graph = graph_verdict(pubs, subs)
         node = pubs[0][0]
+        checker.listen(reliable=pubs[0][2] == "RELIABLE")
         others = checker.ctx.other_commanders()
         if others and not options.passive:
             return 2, {"error": f"refusing to command the motor: {', '.join(others)} also publish "

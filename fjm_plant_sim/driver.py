@@ -11,8 +11,8 @@ It meets the contract of docs/hardware.md with any :class:`fjm_plant_sim.device.
 * deactivate: 0 V, loop stopped, device open; cleanup, shutdown, error: 0 V, device closed.
 
 ``autostart`` (default) configures and activates at start-up; without it a
-lifecycle manager drives ``/fjm_driver/change_state``. A device failure or a
-non-finite reading sets 0 V and leaves the node unconfigured. SIGINT, SIGTERM
+lifecycle manager drives ``/fjm_driver/change_state``. A device failure, a
+non-finite reading or any exception in the loop sets 0 V and leaves the node unconfigured. SIGINT, SIGTERM
 and an exception in the loop all end at 0 V; a killed process cannot, which is
 what the DAQ's own watchdog is for (docs/hardware.md).
 """
@@ -121,8 +121,8 @@ class DriverNode(LifecycleNode):
         self.core = DriverCore(device, guard)
         c = self.config
         self.get_logger().info(
-            f"configured: device {type(device).__name__}, {c.rate_hz:g} Hz, clamp "
-            f"{c.voltage_limit:g} V, watchdog {c.command_timeout * 1e3:g} ms, hub limit {c.hub_limit_deg:g} deg")
+            f"configured: device {type(device).__name__}, {c.rate_hz:g} Hz, clamp {c.voltage_limit:g} V, "
+            f"watchdog {c.command_timeout * 1e3:g} ms, hub limit {c.hub_limit_deg:g} deg")
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -142,10 +142,13 @@ class DriverNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def release(self) -> None:
-        """0 V and close the device, whatever state the node is in."""
-        self.timer.cancel()
-        if self.core is not None:
-            self.core.stop()
+        """0 V and close the device, whatever state the node is in (even half-built)."""
+        timer = getattr(self, "timer", None)
+        if timer is not None:
+            timer.cancel()
+        core = getattr(self, "core", None)
+        if core is not None:
+            core.stop()
             self.core = None
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -207,14 +210,10 @@ class DriverNode(LifecycleNode):
             state, held = core.sample()
             if not all(-math.inf < v < math.inf for v in state):
                 raise DeviceError(f"non-finite reading {state}")
-        except DeviceError as exc:
-            self.fault(exc)
-            return
-        self.pub.publish(self.make_message(ns, state, held))
-        was = core.guard.hub.tripped
-        try:
+            self.pub.publish(self.make_message(ns, state, held))
+            was = core.guard.hub.tripped
             core.actuate(time.monotonic())
-        except DeviceError as exc:
+        except Exception as exc:
             self.fault(exc)
             return
         if core.guard.hub.tripped and not was:
@@ -223,8 +222,9 @@ class DriverNode(LifecycleNode):
                 f"limit: 0 V until {RESET} is called")
 
     def fault(self, exc: Exception) -> None:
-        """Device failure in the loop: 0 V, close, end unconfigured."""
-        self.get_logger().error(f"device failure: {exc}; 0 V, device closed")
+        """A failure in the loop (device or bug): 0 V, close, end unconfigured."""
+        self.get_logger().error(f"loop failure: {type(exc).__name__}: {exc}; 0 V, device closed, "
+                                "unconfigured")
         self.release()
         self.trigger_deactivate()
         self.trigger_cleanup()

@@ -1,0 +1,21 @@
+"""Broken: declares rate_hz 1000 but samples at 500 Hz."""
+
+from fjm_plant_sim.driver import DriverNode
+
+ARGS = ["-p", "device.profile:=srv02"]
+FAILS = {"rate"}
+
+
+class NODE(DriverNode):
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.destroy_timer(self.timer)
+        self.timer = self.create_timer(2.0 * self.period, self.tick)
+        self.timer.cancel()
+
+
+if __name__ == "__main__":
+    import sys
+
+    import _base
+    raise SystemExit(_base.run(sys.modules[__name__]))
