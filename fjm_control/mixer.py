@@ -14,6 +14,9 @@ Pure logic behind the ``mixer`` node: every input command carries the stamp
   critical path is then the primary's alone (real-time runs).
 
 The sum is clamped to ``limit``; a non-finite input is refused where it arrives.
+Each input's stamps must not go backwards: a command older than the same
+input's previous one is ignored (see :meth:`Mixer.in_order`) and does not
+count as the input being alive.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ POLICIES = ("aligned", "all", "primary")
 class _Input:
     name: str
     last_seen: float | None = None
+    last_stamp: float | None = None
     missed: int = 0
 
 
@@ -74,7 +78,11 @@ class Mixer:
             raise ValueError(f"input {name} sent a non-finite voltage {volts!r}")
         if not (-math.inf < stamp < math.inf):
             raise ValueError(f"input {name} sent a non-finite stamp {stamp!r}")
-        self.inputs[name].last_seen = now
+        if not self.in_order(name, stamp):
+            return []
+        inp = self.inputs[name]
+        inp.last_seen = now
+        inp.last_stamp = stamp
         self._latest[name] = volts
         if self._last_out is not None and stamp <= self._last_out:
             return []
@@ -84,6 +92,12 @@ class Mixer:
         if self.policy == "primary":
             return self._flush_primary(stamp, volts, now) if name == self.primary else []
         return self.flush(now)
+
+    def in_order(self, name: str, stamp: float) -> bool:
+        """False if ``stamp`` is older than the last command of input ``name`` (a re-send of the
+        same stamp is in order)."""
+        last = self.inputs[name].last_stamp
+        return last is None or stamp >= last
 
     def _flush_primary(self, stamp: float, volts: float, now: float) -> list[tuple[float, float, tuple[str, ...]]]:
         got = self._pending.pop(stamp, {})

@@ -65,6 +65,7 @@ while not stop:
 SAMPLE_READERS = ("zvdd_shaper", "pd_flc", "nc_flc")
 """Nodes that read every plant sample; with the reference node and the recorder, the plant
 waits for all of them before its first sample."""
+PLANTS = ("plant_sim", "external")
 RT_PRIORITY = {"plant_sim": 60, "composed": 60, "recorder": 40, "default": 50}
 """SCHED_FIFO priorities with ``--realtime``: the sample clock above the controllers, the
 recorder below them (it must keep up, not preempt the loop)."""
@@ -123,12 +124,13 @@ def node_args(node: str, scheme: str, params: pathlib.Path, lockstep: bool, dura
 
 def composed_args(scheme: str, params: pathlib.Path, lockstep: bool, duration: float,
                   logdir: pathlib.Path, rate_hz: float | None = None,
-                  extra_params: tuple[pathlib.Path, ...] = ()) -> list[str]:
+                  extra_params: tuple[pathlib.Path, ...] = (), nodes: tuple[str, ...] | None = None) -> list[str]:
     """Arguments of the ``composed`` entry point: each node's settings prefixed with its name."""
-    args = ["--scheme", scheme, "--ros-args", "--params-file", str(params)]
+    nodes = nodes if nodes is not None else NODES[scheme]
+    args = ["--scheme", scheme, "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(params)]
     for extra in extra_params:
         args += ["--params-file", str(extra)]
-    for node in NODES[scheme]:
+    for node in nodes:
         for k, v in node_sets(node, scheme, lockstep, duration, logdir, rate_hz).items():
             args += ["-p", f"{node}:{k}:={v}"]
     return args
@@ -258,7 +260,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
         out: pathlib.Path | None, log=print, rate_hz: float | None = None,
         bag: pathlib.Path | None = None, storage: str = "mcap", composed: bool = False,
         idle_readers: int = 0, extra_params: tuple[pathlib.Path, ...] = (), realtime: bool = False,
-        gc_mode: str | None = None) -> dict:
+        gc_mode: str | None = None, plant: str = "plant_sim") -> dict:
     """Run one scheme and return ``{"schemes": {scheme: metrics}, "run": {...}}``.
 
     ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz); ``bag`` also
@@ -267,7 +269,9 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     ``idle_readers`` adds that many processes that only subscribe to the joint states;
     ``extra_params`` are parameter files applied over the scheme's (later ones win);
     ``realtime`` asks for SCHED_FIFO and locked memory in every node (:data:`RT_PRIORITY`),
-    ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/realtime.py``)."""
+    ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/realtime.py``);
+    ``plant="external"`` starts no plant: the controllers run against whatever already publishes
+    the joint states (``fjm_driver`` on a rig, a third-party driver)."""
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
     if not (0.0 < duration < 1e6):
@@ -278,6 +282,10 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     for extra in extra_params:
         if not pathlib.Path(extra).exists():
             raise ValueError(f"parameter file {extra} does not exist")
+    if plant not in PLANTS:
+        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
+    if plant == "external" and lockstep:
+        raise ValueError("--lockstep needs the simulator (plant_sim): an external driver runs in real time")
     if bag is not None and bag.exists():
         raise ValueError(f"bag {bag} exists already; a bag is never overwritten")
     if storage not in ("mcap", "sqlite3"):
@@ -304,12 +312,13 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             return
         if procs:
             return
+        names = tuple(n for n in NODES[scheme] if plant == "plant_sim" or n != "plant_sim")
         launches = {name: command(name) + node_args(name, scheme, params, lockstep, duration, logdir,
                                                     rate_hz, bag, storage, extra_params)
-                    for name in NODES[scheme]}
+                    for name in names}
         if composed:
             launches = {"composed": command("composed") + composed_args(scheme, params, lockstep, duration,
-                                                                        logdir, rate_hz, extra_params)}
+                                                                        logdir, rate_hz, extra_params, names)}
         if bag is not None:
             launches["recorder"] = command("recorder") + node_args("recorder", scheme, params, lockstep,
                                                                    duration, logdir, rate_hz, bag, storage)
@@ -347,7 +356,9 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
                    if end[n] is not None and warm["cpu"][n] is not None}
     finally:
         recorder = {n: p for n, p in procs.items() if n == "recorder"}
-        codes = stop_all({n: p for n, p in procs.items() if n != "recorder"})
+        # The plant after its command sources, so that its watchdog leaves 0 V applied.
+        codes = stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")})
+        codes |= stop_all({n: p for n, p in procs.items() if n == "plant_sim"})
         if recorder:
             time.sleep(RECORDER_DRAIN_S)
             codes |= stop_all(recorder, grace=30.0)
@@ -443,6 +454,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="bag storage")
     ap.add_argument("--composed", action="store_true",
                     help="run the scheme's nodes in one process on one executor")
+    ap.add_argument("--plant", choices=PLANTS, default="plant_sim",
+                    help="external: start no plant, control whatever publishes /fjm/joint_states")
     ap.add_argument("--realtime", action="store_true",
                     help="ask for SCHED_FIFO and locked memory in every node (warns where refused)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -450,7 +463,7 @@ def main(argv: list[str] | None = None) -> int:
     log = (lambda s: print(s, file=sys.stderr)) if a.json else print
     try:
         result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate, a.bag, a.storage,
-                     a.composed, extra_params=tuple(a.extra_params), realtime=a.realtime)
+                     a.composed, extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2

@@ -38,8 +38,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fjm_control.nodes.common import (
-    JOINT_NAMES, JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, declare_config,
-    read_command, run_node, set_stamp_ns, stamp_ns,
+    JOINT_NAMES, JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_answer_stamp,
+    declare_config, read_command, read_stamp, run_node, set_stamp_ns,
 )
 from fjm_control.params import check, spec, specs
 
@@ -166,10 +166,13 @@ class PlantSimNode(Node):
     def on_command(self, msg: JointState) -> None:
         try:
             v = read_command(msg)
+            ns = read_stamp(msg.header.stamp)
+            if not self.config.lockstep:
+                check_answer_stamp(ns, self._cmd[0] if self._cmd is not None else self.t0_ns,
+                                   self.stamp_ns(self.k - 1) if self.t0_ns is not None and self.k > 0 else None)
         except BadMessage as exc:
             self.bad(str(exc))
             return
-        ns = stamp_ns(msg.header.stamp)
         if self.config.lockstep:
             if self._started and ns == self.stamp_ns(self.k) and not self.finished:
                 self.advance(v)

@@ -75,7 +75,7 @@ def read_stamp(stamp: Any) -> int:
     """A ``builtin_interfaces/Time`` in ns; BadMessage("stamp invalid") if negative or nanosec >= 1e9."""
     if stamp.sec < 0 or stamp.nanosec >= 1_000_000_000:
         raise BadMessage("stamp invalid")
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+    return stamp_ns(stamp)
 
 
 def check_lead(ns: int, now_ns: int) -> None:
@@ -173,7 +173,8 @@ def hub_message(stamp: Any, position: float | None = None, effort: float | None 
 
 
 class BadInputCounter:
-    """Counts unusable messages by kind and warns at most once per ``period`` seconds."""
+    """Counts unusable messages by kind; warns at once for a kind not seen before, else at most
+    once per ``period`` seconds (each warning carries the totals)."""
 
     def __init__(self, node: Node, period: float = 2.0) -> None:
         self.node = node
@@ -184,12 +185,13 @@ class BadInputCounter:
     def __call__(self, kind: str, detail: str = "") -> None:
         """Count one message of ``kind`` (a fixed string: the counter key); ``detail`` only goes
         into the warning."""
+        first = kind not in self.counts
         self.counts[kind] = self.counts.get(kind, 0) + 1
         now = time.monotonic()
-        if now - self._last_warn >= self.period:
+        if first or now - self._last_warn >= self.period:
             self._last_warn = now
-            more = f": {detail}" if detail else ""
-            self.node.get_logger().warning(f"dropped bad input ({kind}{more}); totals {self.counts}")
+            more = f" [{detail}]" if detail else ""
+            self.node.get_logger().warning(f"dropped bad input ({kind}){more}; totals {self.counts}")
 
     def report(self) -> str:
         """The totals as one JSON object, for the exit log line ``bad input totals {...}``."""

@@ -5,23 +5,31 @@ plant sample, the clamped sum on ``/fjm/voltage_cmd`` stamped like that sample
 (see :class:`fjm_control.mixer.Mixer`: inputs aligned by stamp, a stale input
 dropped after ``input_timeout``, nothing non-finite ever published). Stale inputs are
 released when the next command of a live input arrives, so no timer runs: when every
-input is silent there is nothing to publish.
+input is silent there is nothing to publish. A command is refused and counted (per input
+and kind) when its layout is wrong, its voltage non-finite or beyond
+:data:`~fjm_control.nodes.common.MAX_ABS_VOLTAGE`, its stamp invalid, more than
+:data:`~fjm_control.nodes.common.MAX_STAMP_LEAD_NS` ahead of the node's clock, or older
+than the same input's previous command.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 import time
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from ..mixer import POLICIES, Mixer
 from ..params import check, spec
 from .common import (
-    CMD_PREFIX, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, declare_config, read_command, run_node,
-    set_stamp_ns, stamp_ns,
+    CMD_PREFIX, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_lead, declare_config, read_command,
+    read_stamp, run_node, set_stamp_ns,
 )
+
+INPUT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +51,7 @@ class MixerNode(Node):
     def __init__(self) -> None:
         super().__init__("mixer")
         c = declare_config(self, MixerConfig())
-        inputs = list(self.declare_parameter("inputs", ["pd_flc"]).value)
+        inputs = declare_inputs(self)
         self.mixer = Mixer(inputs, c.input_timeout, c.voltage_limit, policy=c.policy)
         self.bad = BadInputCounter(self)
         self.published = 0
@@ -56,16 +64,23 @@ class MixerNode(Node):
     def on_input(self, name: str, msg: JointState) -> None:
         try:
             v = read_command(msg)
-            ready = self.mixer.offer(name, stamp_ns(msg.header.stamp), v, time.monotonic())
-        except (BadMessage, ValueError) as exc:
+            ns = read_stamp(msg.header.stamp)
+            check_lead(ns, self.get_clock().now().nanoseconds)
+            if not self.mixer.in_order(name, ns):
+                raise BadMessage("stamp going backwards")
+            ready = self.mixer.offer(name, ns, v, time.monotonic())
+        except BadMessage as exc:
             self.bad(f"{name}: {exc}")
+            return
+        except ValueError as exc:
+            self.bad(f"{name}: refused by the mixer", str(exc))
             return
         self.publish(ready)
 
     def on_exit(self) -> None:
         missed = {n: i.missed for n, i in self.mixer.inputs.items()}
         self.get_logger().info(f"mixer stopping: {self.published} commands, samples missing an input "
-                               f"{missed}, bad input {self.bad.counts}")
+                               f"{missed}, bad input totals {self.bad.report()}")
 
     def publish(self, ready: list) -> None:
         for ns, volts, _used in ready:
@@ -75,6 +90,22 @@ class MixerNode(Node):
             out.effort = [volts]
             self.pub.publish(out)
             self.published += 1
+
+
+def declare_inputs(node: Node) -> list[str]:
+    """The read-only ``inputs`` parameter: a non-empty list of unique names, each a topic token."""
+    doc = "controllers summed: subscribes /fjm/cmd/<name> for each (non-empty list of unique names)"
+    try:
+        value = node.declare_parameter("inputs", ["pd_flc"],
+                                       ParameterDescriptor(description=doc, read_only=True)).value
+    except Exception as exc:
+        raise ValueError(f"parameter inputs: {exc} (allowed: {doc})") from None
+    inputs = list(value)
+    bad = [n for n in inputs if not INPUT_NAME.fullmatch(n)]
+    if bad or not inputs or len(set(inputs)) != len(inputs):
+        raise ValueError(f"parameter inputs = {inputs!r} is not allowed; allowed a non-empty list of unique "
+                         f"names matching {INPUT_NAME.pattern}")
+    return inputs
 
 
 def main(argv: list[str] | None = None) -> int:

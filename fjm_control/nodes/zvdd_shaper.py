@@ -5,12 +5,17 @@ For each ``/fjm/joint_states`` sample it evaluates the schedule on
 shaper and publishes the result on ``/fjm/reference_shaped`` stamped like the
 sample. ``shaper`` (any name in the registry), ``wn`` (rad/s) and ``zeta`` can
 be changed live: the new impulse train applies from the next sample, keeping
-the signal history. Defaults: ZVDD at the calibrated design point.
+the signal history. Before its first sample the shaper's history is the
+schedule's value one period earlier, so a shaper restarted during a run
+carries on from the current reference instead of re-shaping the whole step.
+Every answer is within the largest |value| of the schedules received times
+the sum of |amplitudes|. Defaults: ZVDD at the calibrated design point.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from ..calibrated import SHAPER_CALIBRATED
 from ..params import check, spec
@@ -40,14 +45,24 @@ class ShaperNode(SampleDriven):
         self.config = c = declare_config(self, ShaperNodeConfig())
         self.nominal_dt = 1.0 / c.rate_hz
         self.shaper = StreamingShaper.from_design(c.shaper, c.wn, c.zeta, self.nominal_dt)
+        self.gain = 0.0
+        self.weights_seen()
         live_retune(self, ["shaper", "wn", "zeta"], self.retune)
         self.subscribe_schedule()
+
+    def weights_seen(self) -> None:
+        self.gain = max(self.gain, math.fsum(abs(w) for _, w in self.shaper.taps))
 
     def retune(self, changes: dict) -> None:
         new = dataclasses.replace(self.config, **changes)
         A, T = design(new.shaper, new.wn, new.zeta)
         self.shaper.retune(A, T)
+        self.weights_seen()
         self.config = new
+
+    def output_bound(self) -> float:
+        """Largest |reference| received times the largest sum of |tap weights| used (rad)."""
+        return self.schedule_reach * self.gain * (1.0 + 1e-9)
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float | None:
         """Shaped reference at this sample; samples this node never saw are fed in too, so the
@@ -55,6 +70,8 @@ class ShaperNode(SampleDriven):
         if self.schedule is None:
             return None
         t = stamp * 1e-9
+        if self.answered == 0:
+            self.shaper.reset(self.schedule(t - self.nominal_dt))
         missed = min(int(round(dt / self.nominal_dt)) - 1, 10_000)
         for j in range(missed, 0, -1):
             self.shaper(self.schedule(t - j * self.nominal_dt))

@@ -1,0 +1,424 @@
+"""Faults with real processes: ``kill -9`` of each node during a run, the plant disappearing, and
+a clean SIGINT of ``fjm run``.
+
+The graph is PD-FLC-IS plus the non-collocated FLC (every node type at once), following a ±10
+degree square wave so that the deflection, hence the non-collocated FLC's term, is never idle.
+While a command source is down the plant applies 0 V and the hub coasts (tens of degrees in a
+second from a swing); the hub-angle latch is set to 360 degrees here so that a coast does not
+need ``/fjm/reset`` before control can resume.
+
+The graph runs at :data:`RATE_HZ` = 500 Hz: six Python nodes and the probe at 1 kHz on a shared
+2-core machine made the plant tick at 770-900 Hz with 70-83 % of the commands late, and the
+probe's view of which sample was newest then lags by several ticks (test_ros_graph.py runs at
+500 Hz for the same reason; the 1 kHz figures are in docs/interfaces.md). A probe records every
+sample and command with its receive time. All timing figures come from the stamps the plant
+reports; the tolerance of each assertion is derived beside it. The figures are printed
+(``pytest -s``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import pathlib
+import signal
+import subprocess
+import time
+
+import psutil
+import pytest
+from rosgraph import BIN, Probe, env_for
+
+_DOMAINS = itertools.count()
+
+
+def private_domain() -> int:
+    """A DDS domain of its own (226-232): clear of test/rosgraph.py's 120-201, which other
+    test processes on the machine draw from concurrently, and of ``fjm run``'s 1-100."""
+    return 226 + next(_DOMAINS) % 7
+
+
+RATE_HZ = 500.0
+DT_NS = int(round(1e9 / RATE_HZ))
+COMMAND_TIMEOUT_NS = 5_000_000
+"""plant_sim ``command_timeout`` (its default)."""
+INPUT_TIMEOUT_NS = 5_000_000
+"""mixer ``input_timeout`` (its default)."""
+STEP_DEG = 10.0
+STEP_PERIOD = 0.5
+
+WALL_CLOCK = pytest.mark.flaky(reruns=2, reruns_delay=2)
+"""The machine is shared: a starved probe can misjudge which sample was newest when a command
+arrived by a few ticks; a broken watchdog or mixer fails every run."""
+
+
+def params_file(tmp: pathlib.Path) -> pathlib.Path:
+    n = int(120 / STEP_PERIOD)
+    times = [round(i * STEP_PERIOD, 3) for i in range(n)]
+    steps = [STEP_DEG if i % 2 == 0 else -STEP_DEG for i in range(n)]
+    text = {
+        "plant_sim": {"rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT_NS * 1e-9, "hub_limit_deg": 360.0},
+        "reference": {"step_times": times, "steps_deg": steps},
+        "zvdd_shaper": {"rate_hz": RATE_HZ},
+        "pd_flc": {"rate_hz": RATE_HZ, "use_shaped_reference": True},
+        "nc_flc": {"rate_hz": RATE_HZ},
+        "mixer": {"inputs": ["pd_flc", "nc_flc"], "input_timeout": INPUT_TIMEOUT_NS * 1e-9},
+    }
+    def value(v) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, list):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(v) if isinstance(v, float) else str(v)
+
+    lines = []
+    for node, params in text.items():
+        lines += [f"{node}:", "  ros__parameters:"] + [f"    {k}: {value(v)}" for k, v in params.items()]
+    path = tmp / "faults.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def spin(probe: Probe, cond, timeout: float) -> bool:
+    """Spin the probe until ``cond()`` (checked every 50 ms, as it scans the recording)."""
+    end = time.monotonic() + timeout
+    next_check = 0.0
+    while time.monotonic() < end:
+        now = time.monotonic()
+        if now >= next_check:
+            if cond():
+                return True
+            next_check = now + 0.05
+        probe.executor.spin_once(timeout_sec=0.01)
+    return cond()
+
+
+class Graph:
+    """The node processes; each can be killed and started again with the same arguments."""
+
+    def __init__(self, env: dict, tmp: pathlib.Path, params: pathlib.Path) -> None:
+        self.env, self.tmp, self.params = env, tmp, params
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.starts: dict[str, int] = {}
+
+    def start(self, name: str, *extra: str) -> None:
+        k = self.starts.get(name, 0)
+        self.starts[name] = k + 1
+        log = open(self.tmp / f"{name}.{k}.log", "w")
+        self.procs[name] = subprocess.Popen(
+            [str(BIN / name), "--ros-args", "--params-file", str(self.params), *extra],
+            env=self.env, stdout=log, stderr=subprocess.STDOUT)
+
+    def kill(self, name: str) -> None:
+        p = self.procs[name]
+        os.kill(p.pid, signal.SIGKILL)
+        assert p.wait(timeout=10) == -signal.SIGKILL
+
+    def dead(self) -> dict[str, int]:
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def stop(self) -> dict[str, int | None]:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        codes = {}
+        deadline = time.monotonic() + 15
+        for n, p in self.procs.items():
+            try:
+                codes[n] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[n] = p.wait()
+        return codes
+
+
+class Recorder:
+    """Everything the graph publishes, with receive times (monotonic s) and, for commands, the
+    newest plant stamp the probe had received when the command arrived."""
+
+    def __init__(self, probe: Probe) -> None:
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from fjm_control.nodes import common
+
+        self.stamp_ns = common.stamp_ns
+        deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+        self.js: list[tuple[int, float, float]] = []
+        self.newest = 0
+        self.cmds: dict[str, dict[int, tuple[float, float, int]]] = {"vcmd": {}, "pd": {}, "nc": {}, "shaped": {}}
+        self.schedules: list[tuple[float, list[float]]] = []
+        node = probe.node
+        node.create_subscription(JointState, common.JOINT_STATES, self.on_js, deep)
+        for key, topic, field in (("vcmd", common.VOLTAGE_CMD, "effort"), ("pd", "/fjm/cmd/pd_flc", "effort"),
+                                  ("nc", "/fjm/cmd/nc_flc", "effort"),
+                                  ("shaped", common.REFERENCE_SHAPED, "position")):
+            node.create_subscription(JointState, topic, self.listener(key, field), deep)
+        node.create_subscription(Float64MultiArray, common.REFERENCE,
+                                 lambda m: self.schedules.append((time.monotonic(), list(m.data))),
+                                 common.LATCHED_QOS)
+
+    def on_js(self, msg) -> None:
+        ns = self.stamp_ns(msg.header.stamp)
+        self.js.append((ns, msg.effort[0], time.monotonic()))
+        self.newest = max(self.newest, ns)
+
+    def listener(self, key: str, field: str):
+        store = self.cmds[key]
+
+        def cb(msg) -> None:
+            store[self.stamp_ns(msg.header.stamp)] = (getattr(msg, field)[0], time.monotonic(), self.newest)
+        return cb
+
+    def received(self, key: str, after: float, before: float = math.inf) -> dict[int, tuple[float, float, int]]:
+        """Commands received in (after, before), scanning back from the newest (receive order)."""
+        out = {}
+        for s, v in reversed(self.cmds[key].items()):
+            if v[1] <= after - 1.0:
+                break
+            if after < v[1] < before:
+                out[s] = v
+        return out
+
+    def samples(self, after: float, before: float = math.inf) -> list[tuple[int, float, float]]:
+        out = []
+        for x in reversed(self.js):
+            if x[2] <= after:
+                break
+            if x[2] < before:
+                out.append(x)
+        return out[::-1]
+
+
+def time_to_zero(rec: Recorder, t_kill: float, t_restart: float) -> dict[str, float]:
+    """After the last command the plant received: (s) from its stamp and from the newest sample
+    at its receipt to the start of the first period the plant reports at 0 V, which must last
+    until the restart."""
+    before = rec.received("vcmd", 0.0, t_restart)
+    s_last = max(before)
+    s_rx = before[s_last][2]
+    late = rec.received("vcmd", t_kill + 0.05, t_restart)
+    assert late == {}, f"{len(late)} commands reached the plant after their source was killed"
+    after = [(s, e, rx) for s, e, rx in rec.js if s > s_last and rx < t_restart]
+    first_zero = next(s for s, e, _ in after if e == 0.0)
+    assert all(e == 0.0 for s, e, _ in after if s >= first_zero), "the voltage came back without a command source"
+    return {"from_stamp_ms": (first_zero - DT_NS - s_last) * 1e-6,
+            "from_receipt_ms": (first_zero - DT_NS - s_rx) * 1e-6,
+            "command_latency_ms": (s_rx - s_last) * 1e-6}
+
+
+def nc_term_dropped(rec: Recorder, t_kill: float, t_restart: float) -> dict[str, float]:
+    """Stamp span (ms) from nc_flc's last command to the first mixer output without its term."""
+    nc = rec.received("nc", 0.0, t_restart)
+    n_last = max(nc)
+    v_last, _, newest = nc[n_last]
+    assert abs(v_last) > 1e-6, "the non-collocated term was idle: the test cannot tell it from its absence"
+    pd = rec.cmds["pd"]
+    out = sorted((s, v) for s, (v, _, _) in rec.received("vcmd", 0.0, t_restart).items() if s > n_last and s in pd)
+    without = [v == pd[s][0] for s, v in out]
+    assert without and without[-1], "the mixer kept the dead controller's term"
+    k = len(without)
+    while k > 0 and without[k - 1]:
+        k -= 1
+    return {"drop_ms": (out[k][0] - n_last) * 1e-6, "nc_latency_ms": (newest - n_last) * 1e-6}
+
+
+def share_nonzero(rec: Recorder, after: float, before: float) -> float:
+    """Share of the samples received in (after, before) that report a voltage applied (a lost
+    command source gives 0; a loaded machine's late commands give a few per cent)."""
+    window = rec.samples(after, before)
+    return sum(1 for _, e, _ in window if e != 0.0) / max(1, len(window))
+
+
+def fastdds_shm_clean(env: dict) -> subprocess.CompletedProcess:
+    """Remove the segments the ``kill -9``s left. The ``fastdds`` script runs ``python3`` from PATH,
+    which must be this venv's (it needs psutil)."""
+    env = dict(env, PATH=f"{BIN}{os.pathsep}{env.get('PATH', '')}")
+    return subprocess.run([str(BIN / "fastdds"), "shm", "clean"], env=env, capture_output=True, text=True,
+                          timeout=60)
+
+
+@WALL_CLOCK
+def test_kill_each_node_then_the_plant(tmp_path):
+    domain = private_domain()
+    env = env_for(domain, tmp_path)
+    graph = Graph(env, tmp_path, params_file(tmp_path))
+    probe = Probe(domain)
+    rec = Recorder(probe)
+    figures: dict[str, dict] = {}
+    others_ok = {}
+    try:
+        graph.start("plant_sim", "-p", "wait_for_subscribers:=5")
+        for name in ("reference", "zvdd_shaper", "pd_flc", "nc_flc", "mixer"):
+            graph.start(name)
+
+        def flowing(since: float) -> bool:
+            """Commands of both controllers since ``since``, and the plant driven over the last 0.5 s."""
+            now = time.monotonic()
+            return (len(rec.received("vcmd", since)) > 250 and len(rec.received("nc", since)) > 250
+                    and share_nonzero(rec, now - 0.5, now) > 0.8)
+
+        t = time.monotonic()
+        assert spin(probe, lambda: flowing(t), 90.0), ("the graph never ran", graph.dead())
+        for victim in ("nc_flc", "reference", "zvdd_shaper", "pd_flc", "mixer", "plant_sim"):
+            t = time.monotonic()
+            assert spin(probe, lambda: flowing(t), 60.0), (f"no steady control before killing {victim}",
+                                                           graph.dead())
+            t_kill = time.monotonic()
+            graph.kill(victim)
+            spin(probe, lambda: False, 0.5)
+            t_restart = time.monotonic()
+            others_ok[victim] = {n: c for n, c in graph.dead().items() if n != victim}
+            assert others_ok[victim] == {}, f"killing {victim} took down {others_ok[victim]}"
+            if victim == "plant_sim":
+                last_old = max(s for s, _, rx in rec.js if rx < t_restart)
+                stale = {k: len(rec.received(k, t_kill + 0.2, t_restart)) for k in rec.cmds}
+                assert stale == {k: 0 for k in rec.cmds}, f"published while the plant was gone: {stale}"
+            graph.start(victim, *(["-p", "wait_for_subscribers:=4"] if victim == "plant_sim" else []))
+            resumed = {"nc_flc": "nc", "zvdd_shaper": "shaped", "pd_flc": "pd", "mixer": "vcmd",
+                       "plant_sim": "vcmd"}.get(victim)
+            assert spin(probe, lambda: flowing(t_restart) and (
+                resumed is None or len(rec.received(resumed, t_restart)) > 250) and (
+                victim != "reference" or any(rx > t_restart for rx, _ in rec.schedules)), 60.0), (
+                f"control did not resume after restarting {victim}", graph.dead())
+            t_end = time.monotonic()
+            f: dict = {"kept_control": round(share_nonzero(rec, t_kill + 0.05, t_restart), 3)}
+            if victim in ("pd_flc", "mixer"):
+                f |= time_to_zero(rec, t_kill, t_restart)
+                # The receipt falls less than a tick after the newest sample, and the watchdog
+                # zeroes the first tick more than command_timeout after the receipt: < timeout +
+                # 2 ticks from that sample; the probe may see the newest sample a tick late: + 1.
+                assert f["from_receipt_ms"] <= (COMMAND_TIMEOUT_NS + 3 * DT_NS) * 1e-6, f
+            elif victim == "nc_flc":
+                f |= nc_term_dropped(rec, t_kill, t_restart)
+                # The mixer holds the last term input_timeout after receiving it, which is
+                # nc_latency after its stamp; + 1 tick of quantisation, + 1 tick of probe lag.
+                assert f["drop_ms"] <= (INPUT_TIMEOUT_NS + 2 * DT_NS) * 1e-6 + f["nc_latency_ms"], f
+                assert f["kept_control"] > 0.5, f
+            elif victim in ("reference", "zvdd_shaper"):
+                assert f["kept_control"] > 0.5, f"control lost when {victim} died: {f}"
+                if victim == "zvdd_shaper":
+                    assert rec.received("shaped", t_kill + 0.05, t_restart) == {}
+            else:
+                new = [s for s, _, rx in rec.js if rx > t_restart]
+                assert min(new) > last_old
+                for key in rec.cmds:
+                    got = rec.received(key, t_restart, t_end)
+                    old = [s for s in got if s <= last_old or (s - new[0]) % DT_NS]
+                    assert old == [], f"{key} answered samples the new plant never published: {old[:3]}"
+            figures[victim] = f
+        spin(probe, lambda: False, 0.3)
+        assert graph.dead() == {}
+    finally:
+        probe.close()
+        codes = graph.stop()
+        cleaned = fastdds_shm_clean(env)
+    assert codes == {n: 0 for n in codes}, codes
+    assert cleaned.returncode == 0 and "psutil" not in cleaned.stdout + cleaned.stderr, cleaned
+    print("\nfaults:", json.dumps(figures))
+    (tmp_path / "figures.json").write_text(json.dumps(figures))
+
+
+def shm_owned(pid: int) -> set[str]:
+    """Fast DDS shared-memory files a process created: each segment it owns has its ``_el``
+    lock file held open by it (segments of other participants are only mapped)."""
+    owned = set()
+    try:
+        for fd in pathlib.Path(f"/proc/{pid}/fd").iterdir():
+            target = os.readlink(fd)
+            if target.startswith("/dev/shm/fastdds_") and target.endswith("_el"):
+                owned |= {target, target[:-3]}
+    except (FileNotFoundError, ProcessLookupError, PermissionError):
+        pass
+    return owned
+
+
+def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
+    """SIGINT to ``fjm run`` a second into a 20 degree step: exit 130, no node left, the plant's last
+    samples at 0 V (from the run's own bag, whose recorder stops last), and no segment a node
+    created left in /dev/shm. No probe takes part: Fast DDS keeps the port segments a process has
+    talked to until that process exits, which would be the test's own. The hub latch is widened
+    so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide a wrong order)."""
+    import re
+
+    from fjm_control.bag import read_bag
+
+    env = env_for(private_domain(), tmp_path)
+    before = set(os.listdir("/dev/shm"))
+    log = open(tmp_path / "fjm_run.log", "w")
+    bag, out = tmp_path / "bag", tmp_path / "run"
+    overlay = tmp_path / "overlay.yaml"
+    overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 360.0\n"
+                       "reference:\n  ros__parameters:\n    steps_deg: [20.0]\n")
+    run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", "60",
+                            "--out", str(out), "--bag", str(bag), "--params-file", str(overlay)],
+                           env=env, stdout=log, stderr=subprocess.STDOUT)
+    ref_log = out / "logs" / "reference.log"
+    try:
+        deadline = time.monotonic() + 120
+        step = None
+        while step is None and time.monotonic() < deadline and run.poll() is None:
+            time.sleep(0.2)
+            found = re.findall(r"after ([0-9.]+) s", ref_log.read_text()) if ref_log.exists() else []
+            step = float(found[0]) if found else None
+        assert step is not None, (tmp_path / "fjm_run.log").read_text()
+        while time.time() < step + 1.0 and run.poll() is None:
+            time.sleep(0.1)
+        nodes = psutil.Process(run.pid).children(recursive=True)
+        assert len(nodes) >= 6, nodes
+        held = shm_owned(run.pid).union(*(shm_owned(p.pid) for p in nodes))
+        assert held, "found no shared-memory segments to watch"
+        run.send_signal(signal.SIGINT)
+        run.wait(timeout=60)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    text = (tmp_path / "fjm_run.log").read_text()
+    assert run.returncode == 130, text
+    assert "interrupted; all nodes stopped" in text
+    stray = [p.pid for p in nodes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
+    assert stray == [], stray
+    joints = read_bag(bag).joints
+    assert (joints.values[:, 4] != 0.0).sum() > 200, "the run never drove the plant"
+    assert json.loads((out / "logs" / "plant_stats.json").read_text()).get("hub_trips", 0) == 0
+    last = joints.values[-5:, 4].tolist()
+    assert last == [0.0] * 5, f"the plant stopped with {last[-1]} V applied (last efforts {last})"
+    leaked = {p for p in held if os.path.exists(p) and os.path.basename(p) not in before}
+    assert leaked == set(), leaked
+    print(f"\nfjm run SIGINT: {len(nodes)} nodes stopped, {len(held)} segments created and released, "
+          f"last efforts {last}")
+
+
+def test_a_restarted_shaper_carries_on_from_the_current_reference(tmp_path, monkeypatch):
+    """In-process: a shaper whose first sample comes long after the step outputs the step value
+    at once (its history is the schedule's value one period earlier), not a re-shaped step."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from fjm_control.nodes.common import schedule_message
+    from fjm_control.nodes.zvdd_shaper import ShaperNode
+    from fjm_control.reference import StepSchedule
+
+    for k, v in env_for(private_domain(), tmp_path).items():
+        monkeypatch.setenv(k, v)
+    rclpy.init(args=["faults"])
+    try:
+        node = ShaperNode()
+        out = []
+        monkeypatch.setattr(node.pub, "publish", lambda m: out.append(m.position[0]))
+        step = math.radians(50.0)
+        node.on_schedule(schedule_message(StepSchedule((100.0,), (step,))))
+        for k in range(3):
+            m = JointState()
+            m.header.stamp.sec, m.header.stamp.nanosec = 200, k * 1_000_000
+            m.name, m.position, m.velocity = ["hub", "deflection"], [0.0, 0.0], [0.0, 0.0]
+            node.on_sample(m)
+        assert out == pytest.approx([step] * 3, rel=1e-9)
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
