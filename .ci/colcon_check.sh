@@ -10,7 +10,7 @@ set -euo pipefail
 ROOT=$(cd "${1:-$(dirname "$0")/..}" && pwd)
 PY=$ROOT/.venv/bin/python
 PKG=fjm_control
-EXES=(fjm plant_sim reference zvdd_shaper pd_flc nc_flc mixer)
+EXES=(fjm plant_sim reference zvdd_shaper pd_flc nc_flc mixer recorder composed fjm_driver)
 SCHEMES=(pd_flc pd_flc_flc pd_flc_is)
 
 failures=0

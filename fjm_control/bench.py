@@ -40,7 +40,8 @@ from the plant (its loop statistics) and /proc (CPU after the first second):
 * ``graph.*`` (separate processes, default settings) and ``composed.*``:
   ``rate_hz``, ``latency_us.{p50,p99,max}`` (sample published -> the command
   answering it received), ``jitter_us.{p50,p99,max}`` (|tick interval - period|),
-  ``stale_samples`` (no fresh command: 0 V applied), ``late_samples``,
+  ``stale_samples`` (no fresh command while commands flow: 0 V applied; the start-up
+  period and the shutdown tail are not counted), ``late_samples``,
   ``cpu_pct.<process>``, ``cpu_pct_total`` (100 = one core), ``response``;
 * ``variants.<name>.*``: the same for every configuration measured;
 * ``scaling.rate.<hz>.*``, ``scaling.idle_readers.<n>.*``: the same;
@@ -83,8 +84,10 @@ class Settings:
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
-                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_realtime", "separate_gc_freeze",
-                                                      "separate_realtime_gc_freeze", "composed",
+                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_timer_clock", "separate_realtime",
+                                                      "separate_gc_freeze",
+                                                      "separate_realtime_gc_freeze",
+                                                      "separate_realtime_pinned", "composed",
                                                       "composed_realtime"))
 QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
                  graph_s=3.0, scale_s=2.0, variants=("separate", "composed"))
@@ -92,9 +95,11 @@ QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, of
 GRAPH_SCHEME = "pd_flc_flc"
 VARIANTS: dict[str, dict] = {
     "separate": {},
+    "separate_timer_clock": {"plant_params": {"sample_clock": "timer"}},
     "separate_realtime": {"realtime": True},
     "separate_gc_freeze": {"gc_mode": "freeze"},
     "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
+    "separate_realtime_pinned": {"realtime": True, "pin": True},
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
 }
@@ -251,16 +256,26 @@ def graph_figures(result: dict) -> dict:
     return {
         "rate_hz": p.get("rate_hz"), "samples": p.get("samples"),
         "latency_us": p.get("latency_us"), "jitter_us": p.get("jitter_us"),
-        "stale_samples": p.get("watchdog_zero"), "late_samples": p.get("late"),
+        "stale_samples": p.get("stale_in_control"), "late_samples": p.get("late"),
+        "watchdog_zero_total": p.get("watchdog_zero"),
         "cpu_pct": cpu, "cpu_pct_total": sum(cpu.values()) if cpu else None,
         "response": result["schemes"][GRAPH_SCHEME],
     }
 
 
-def _live(duration: float, **kw) -> dict:
+def _live(duration: float, plant_params: dict | None = None, **kw) -> dict:
+    import pathlib
+    import tempfile
+
     from .run import run as run_graph
 
-    return graph_figures(run_graph(GRAPH_SCHEME, duration, False, None, None, log=lambda s: None, **kw))
+    with tempfile.TemporaryDirectory(prefix="fjm_bench_") as tmp:
+        if plant_params:
+            f = pathlib.Path(tmp) / "plant.yaml"
+            f.write_text("plant_sim:\n  ros__parameters:\n" +
+                         "".join(f"    {k}: {v}\n" for k, v in plant_params.items()))
+            kw["extra_params"] = (f,)
+        return graph_figures(run_graph(GRAPH_SCHEME, duration, False, None, None, log=lambda s: None, **kw))
 
 
 def bench_graph(cfg: Settings) -> dict:

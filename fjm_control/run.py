@@ -260,7 +260,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
         out: pathlib.Path | None, log=print, rate_hz: float | None = None,
         bag: pathlib.Path | None = None, storage: str = "mcap", composed: bool = False,
         idle_readers: int = 0, extra_params: tuple[pathlib.Path, ...] = (), realtime: bool = False,
-        gc_mode: str | None = None, plant: str = "plant_sim") -> dict:
+        gc_mode: str | None = None, plant: str = "plant_sim", pin: bool = False) -> dict:
     """Run one scheme and return ``{"schemes": {scheme: metrics}, "run": {...}}``.
 
     ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz); ``bag`` also
@@ -270,7 +270,8 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     ``extra_params`` are parameter files applied over the scheme's (later ones win);
     ``realtime`` asks for SCHED_FIFO and locked memory in every node (:data:`RT_PRIORITY`),
     ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/realtime.py``);
-    ``plant="external"`` starts no plant: the controllers run against whatever already publishes
+    ``pin`` (with ``realtime``) puts the plant alone on the last CPU and every other node on the
+    rest; ``plant="external"`` starts no plant: the controllers run against whatever already publishes
     the joint states (``fjm_driver`` on a rig, a third-party driver)."""
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
@@ -329,6 +330,10 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             penv = dict(env)
             if realtime and not name.startswith("idle_reader"):
                 penv[REALTIME_ENV] = str(RT_PRIORITY.get(name, RT_PRIORITY["default"]))
+                ncpu = os.cpu_count() or 1
+                if pin and ncpu > 1:
+                    cpus = [ncpu - 1] if name == "plant_sim" else list(range(ncpu - 1))
+                    penv[REALTIME_ENV] += ":" + ",".join(map(str, cpus))
             if gc_mode is not None:
                 penv[GC_ENV] = gc_mode
             procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,

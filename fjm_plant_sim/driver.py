@@ -30,8 +30,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fjm_control.nodes.common import (
-    JOINT_NAMES, JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, declare_config,
-    read_command, run_node, set_stamp_ns,
+    JOINT_NAMES, JOINT_STATES, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage,
+    declare_config, read_command, run_node, set_stamp_ns,
 )
 from fjm_control.params import check, spec
 
@@ -85,7 +85,7 @@ class DriverNode(LifecycleNode):
         self._msg.name = list(JOINT_NAMES)
         self._last_ns = -1
         self._epoch: tuple[int, float] | None = None
-        self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, LOOP_QOS)
+        self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS)
         self.create_service(Trigger, RESET, self.on_reset)
         self.timer = self.create_timer(self.period, self.tick)

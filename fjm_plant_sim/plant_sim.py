@@ -26,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import threading
 import time
 from collections import deque
 
@@ -38,11 +39,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fjm_control.nodes.common import (
-    JOINT_NAMES, JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_answer_stamp,
+    JOINT_NAMES, JOINT_STATES, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage,
+    check_answer_stamp,
     declare_config, read_command, read_stamp, run_node, set_stamp_ns,
 )
 from fjm_control.params import check, spec, specs
 
+from .clock import SampleClock
 from .model import PROFILES, HubLimit, Plant, Sensor, profile
 
 RESET = "/fjm/reset"
@@ -74,6 +77,9 @@ class PlantSimConfig:
                                 doc="lock-step: re-send the waiting sample this often")
     duration: float = spec(0.0, 0.0, 1e7, unit="s", read_only=True,
                            doc="stop after this much simulated time; 0 = run until stopped")
+    sample_clock: str = spec("thread", choices=("thread", "timer"), read_only=True,
+                             doc="real-time sample clock: its own thread on absolute deadlines, "
+                                 "or an rclpy timer on the executor")
     wait_for_subscribers: int = spec(0, 0, 1000, read_only=True,
                                      doc="hold sample 0 until this many readers (and a command "
                                          "source) are matched")
@@ -106,16 +112,20 @@ class PlantSimNode(Node):
         self.finished = False
         self.n_samples = int(round(c.duration * c.rate_hz)) if c.duration > 0 else None
         self.bad = BadInputCounter(self)
-        self.stats = {"samples": 0, "watchdog_zero": 0, "late": 0, "lockstep_timeouts": 0, "hub_trips": 0}
+        self.stats = {"samples": 0, "watchdog_zero": 0, "stale_in_control": 0, "late": 0,
+                      "lockstep_timeouts": 0, "hub_trips": 0}
+        self._stale_pending = 0
+        self._had_command = False
+        self._lock = threading.Lock()
+        self.clock: SampleClock | None = None
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
         self._published: dict[int, float] = {}
         self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
         self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
-        self._cmd: tuple[int, float] | None = None
-        self._cmd_rx = -math.inf
+        self._cmd: tuple[int, float, float] | None = None
         self._msg = JointState()
         self._msg.name = list(JOINT_NAMES)
-        self.pub = self.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
+        self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.cmd_sub = self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS)
         self.create_service(Trigger, RESET, self.on_reset)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -128,7 +138,10 @@ class PlantSimNode(Node):
             self._started = False
         else:
             self.t0_ns = None
-            self.create_timer(self.dt, self.tick, clock=steady)
+            if c.sample_clock == "thread":
+                self._starter = self.create_timer(0.01, self.start_clock, clock=steady)
+            else:
+                self.create_timer(self.dt, self.tick, clock=steady)
         self.get_logger().info(
             f"plant_sim: profile {c.profile}, {c.rate_hz:g} Hz, "
             f"{'lock-step' if c.lockstep else 'real-time'}, limit {self.plant.voltage_limit} V, "
@@ -159,9 +172,10 @@ class PlantSimNode(Node):
             self._sent_at = time.monotonic()
         self.pub.publish(msg)
         self.stats["samples"] += 1
-        self._published[ns] = time.monotonic()
-        if len(self._published) > 256:
-            del self._published[next(iter(self._published))]
+        with self._lock:
+            self._published[ns] = time.monotonic()
+            if len(self._published) > 256:
+                del self._published[next(iter(self._published))]
 
     def on_command(self, msg: JointState) -> None:
         try:
@@ -178,11 +192,11 @@ class PlantSimNode(Node):
                 self.advance(v)
             return
         now = time.monotonic()
-        sent = self._published.pop(ns, None)
+        with self._lock:
+            sent = self._published.pop(ns, None)
         if sent is not None:
             self.latency_s.append(now - sent)
-        self._cmd = (ns, v)
-        self._cmd_rx = now
+        self._cmd = (ns, v, now)
 
     def advance(self, volts: float) -> None:
         """Hold ``volts`` (clamped) over one period, then publish the next sample."""
@@ -226,17 +240,37 @@ class PlantSimNode(Node):
             self.v_hold = self.plant.last_applied
         self.publish_sample()
         cmd = self._cmd
-        if cmd is not None and time.monotonic() - self._cmd_rx <= self.config.command_timeout:
+        if cmd is not None and time.monotonic() - cmd[2] <= self.config.command_timeout:
             if cmd[0] != self.stamp_ns(self.k - 1):
                 self.stats["late"] += 1
             self.v_hold = self.plant.saturate(cmd[1])
+            self._had_command = True
+            self.stats["stale_in_control"] += self._stale_pending
+            self._stale_pending = 0
         else:
             self.stats["watchdog_zero"] += 1
+            self._stale_pending += self._had_command
             self.v_hold = 0.0
         self.v_hold = self.gate(self.v_hold)
         self.k += 1
         if self.n_samples is not None and self.k >= self.n_samples:
             self.finished = True
+
+    def start_clock(self) -> None:
+        """Start the sample-clock thread from the executor, so that it inherits the scheduling
+        policy and priority the process was given after construction (``FJM_REALTIME``)."""
+        self._starter.cancel()
+        if self.clock is None and not self.finished:
+            self.clock = SampleClock(self.clocked_tick, self.dt).start()
+
+    def clocked_tick(self) -> None:
+        """:meth:`tick` on the sample-clock thread; an error there ends the node, logged."""
+        try:
+            self.tick()
+        except Exception as exc:
+            self.get_logger().error(f"sample clock stopped: {type(exc).__name__}: {exc}")
+            self.finished = True
+            raise
 
     def gate(self, volts: float) -> float:
         """``volts`` through the hub-angle latch, for the newest published hub angle."""
@@ -268,6 +302,8 @@ class PlantSimNode(Node):
 
     def on_exit(self) -> None:
         self.finished = True
+        if self.clock is not None:
+            self.clock.stop()
         summary = self.summary()
         self.get_logger().info(f"plant_sim stopping: {summary}")
         if self.stats_file:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import itertools
 import os
@@ -12,12 +13,54 @@ import sys
 import time
 
 BIN = pathlib.Path(sys.executable).parent
-_DOMAINS = itertools.count(120 + os.getpid() % 40 * 2)
+_DOMAINS = itertools.count(os.getpid() % 82)
+_CLAIMS = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "fjm_test_domains"
+_CLAIMED: list[pathlib.Path] = []
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def new_domain() -> int:
-    """A DDS domain id no other test of this run uses (ids 120-201 stay clear of the defaults)."""
-    return 120 + (next(_DOMAINS) - 120) % 82
+    """A DDS domain id (120-201, clear of the defaults) that no other test of this run and no
+    concurrent test process uses: each id is claimed with a lock file naming this process,
+    released at exit, and taken over only when its owner is gone. A process cycles through its
+    own claims, so tests that run one after another reuse ids as before."""
+    _CLAIMS.mkdir(exist_ok=True)
+    for _ in range(82 * 2):
+        domain = 120 + next(_DOMAINS) % 82
+        claim = _CLAIMS / str(domain)
+        try:
+            fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                owner = int(claim.read_text() or "0")
+            except (OSError, ValueError):
+                continue
+            if owner == os.getpid():
+                return domain
+            if _alive(owner):
+                continue
+            claim.unlink(missing_ok=True)
+            continue
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        _CLAIMED.append(claim)
+        return domain
+    raise RuntimeError(f"no free DDS domain in 120-201 (claims in {_CLAIMS})")
+
+
+@atexit.register
+def _release() -> None:
+    for claim in _CLAIMED:
+        claim.unlink(missing_ok=True)
 
 
 def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:

@@ -21,6 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
+from .. import realtime
 from ..params import Spec, check_value, specs
 from ..reference import StepSchedule
 
@@ -35,8 +36,17 @@ LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
 )
-"""Samples and commands: reliable so a lock-step run loses nothing and a recorder sees every
-sample; a short history so a slow reader is not fed stale samples."""
+"""Samples and commands as read: reliable so a lock-step run loses nothing; a short reader
+history so a slow controller is not fed a backlog of stale samples."""
+
+PUBLISH_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+"""Samples and commands as published: compatible with :data:`LOOP_QOS`, with one second of
+writer history at 1 kHz. A reliable keep-last writer drops samples a reader has not yet
+acknowledged once its history is full, so a recorder stalled for 10 ms (depth 10) would lose
+samples; with this depth it may stall for a second. Controllers still read only their last 10."""
 
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -290,6 +300,8 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"{args[0].rsplit('/', 1)[-1]}: {exc}", file=sys.stderr)
             return 2
+        for refused in realtime.from_environment():
+            node.get_logger().warning(f"real-time request refused: {refused}")
         executor = make_executor()
         executor.add_node(node)
         while not stop["now"] and rclpy.ok() and not getattr(node, "finished", False):
@@ -331,7 +343,7 @@ class SampleDriven(Node):
         self.nominal_dt = nominal_dt
         self.answered = 0
         self.schedule_reach = 0.0
-        self.pub = self.create_publisher(JointState, out_topic, LOOP_QOS)
+        self.pub = self.create_publisher(JointState, out_topic, PUBLISH_QOS)
         self._last_ns: int | None = None
         self._last_out: JointState | None = None
         self._waiting: list[tuple[int, JointState, tuple[float, float, float, float]]] = []

@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 from ..mixer import POLICIES, Mixer
 from ..params import check, spec
 from .common import (
-    CMD_PREFIX, LOOP_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_lead, declare_config, read_command,
+    CMD_PREFIX, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_lead, declare_config, read_command,
     read_stamp, run_node, set_stamp_ns,
 )
 
@@ -55,7 +55,7 @@ class MixerNode(Node):
         self.mixer = Mixer(inputs, c.input_timeout, c.voltage_limit, policy=c.policy)
         self.bad = BadInputCounter(self)
         self.published = 0
-        self.pub = self.create_publisher(JointState, VOLTAGE_CMD, LOOP_QOS)
+        self.pub = self.create_publisher(JointState, VOLTAGE_CMD, PUBLISH_QOS)
         for name in inputs:
             self.create_subscription(JointState, CMD_PREFIX + name,
                                      lambda msg, n=name: self.on_input(n, msg), LOOP_QOS)
