@@ -9,7 +9,7 @@ import sys
 from types import SimpleNamespace
 
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain
+from rosgraph import BIN, Probe, env_for
 
 from fjm_control import check_driver as cd
 from fjm_control.nodes.common import BadMessage, read_command
@@ -176,14 +176,6 @@ def test_bad_options_are_refused(args, capsys):
 WALL_CLOCK = pytest.mark.flaky(reruns=2, reruns_delay=2)
 """The checker answers 1 kHz samples from Python on a shared 2-core machine; a loaded machine
 can make one run's commands late (watchdog zeros), a broken driver fails every run."""
-
-
-@pytest.fixture
-def domain(monkeypatch, tmp_path):
-    d = new_domain()
-    for k, v in env_for(d, tmp_path).items():
-        monkeypatch.setenv(k, v)
-    return d
 
 
 def start(env, tmp_path, cmd, name):

@@ -94,14 +94,6 @@ def test_simulated_device_needs_open_and_saturates_at_its_range():
 
 # ---------------------------------------------------------------------------- the node as a process
 
-@pytest.fixture
-def domain(monkeypatch, tmp_path):
-    d = new_domain()
-    for k, v in env_for(d, tmp_path).items():
-        monkeypatch.setenv(k, v)
-    return d
-
-
 def start_recording(env, tmp_path, *args, **faults):
     env = dict(env, FJM_TRACE=str(tmp_path / "trace.txt"),
                **{f"FJM_{k.upper()}": str(v) for k, v in faults.items()})

@@ -7,20 +7,12 @@ import subprocess
 
 import numpy as np
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain, processes
+from rosgraph import BIN, Probe, env_for, processes
 
 from fjm_control import run as fjm_run
 from fjm_control.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.closed_loop import SCHEMES, simulate
 from fjm_control.evaluation import scheme_metrics
-
-
-@pytest.fixture
-def domain(monkeypatch, tmp_path):
-    d = new_domain()
-    for k, v in env_for(d, tmp_path).items():
-        monkeypatch.setenv(k, v)
-    return d
 
 
 def offline(scheme, delay, duration=5.0):

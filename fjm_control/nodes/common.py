@@ -25,12 +25,7 @@ from .. import realtime
 from ..params import Spec, check_value, specs
 from ..reference import StepSchedule
 
-JOINT_STATES = "/fjm/joint_states"
-REFERENCE = "/fjm/reference"
-REFERENCE_SHAPED = "/fjm/reference_shaped"
-VOLTAGE_CMD = "/fjm/voltage_cmd"
-CMD_PREFIX = "/fjm/cmd/"
-JOINT_NAMES = ("hub", "deflection")
+from ..topics import CMD_PREFIX, JOINT_NAMES, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD  # noqa: F401
 
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
