@@ -4,7 +4,7 @@ plant_sim:
   ros__parameters:
     profile: paper
     rate_hz: 1000.0
-    command_timeout: 0.005
+    command_timeout: 0.003
 reference:
   ros__parameters:
     step_times: [0.0]

@@ -61,7 +61,7 @@ class Contract:
 
     rate_hz: float = 1000.0
     voltage_limit: float | None = None
-    command_timeout: float = 0.005
+    command_timeout: float = 0.003
     hub_limit: float | None = None
     probe_volts: float = 1.0
     passive_s: float = 3.0
@@ -608,7 +608,7 @@ def contract_from(declared: dict[str, float], options: argparse.Namespace) -> Co
     lim = values.get("voltage_limit", 0.0)
     hub = values.get("hub_limit_deg", 0.0)
     return Contract(rate_hz=values.get("rate_hz", 1000.0), voltage_limit=lim if lim > 0 else None,
-                    command_timeout=values.get("command_timeout", 0.005),
+                    command_timeout=values.get("command_timeout", 0.003),
                     hub_limit=math.radians(hub) if hub > 0 else None, probe_volts=options.probe_volts,
                     passive_s=options.duration, move=not options.passive, hub=not options.no_hub,
                     source=source)
@@ -835,7 +835,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     ap.add_argument("--voltage-limit", dest="voltage_limit", type=float, metavar="V",
                     help="the clamp to expect (V, 0 = none); default: the driver's voltage_limit parameter")
     ap.add_argument("--command-timeout", dest="command_timeout", type=float, metavar="S",
-                    help="the watchdog to expect (s); default: the driver's command_timeout, else 0.005")
+                    help="the watchdog to expect (s); default: the driver's command_timeout, else 0.003")
     ap.add_argument("--hub-limit-deg", dest="hub_limit_deg", type=float, metavar="DEG",
                     help="the hub-angle limit to expect (deg, 0 = none); default: the driver's hub_limit_deg")
     ap.add_argument("--rate-hz", dest="rate_hz", type=float, metavar="HZ",

@@ -57,7 +57,7 @@ class DriverConfig:
     rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="sample rate")
     voltage_limit: float = spec(10.0, 0.0, 1e6, unit="V", read_only=True,
                                 doc="clamp on the applied voltage; 0 = none (simulated devices only)")
-    command_timeout: float = spec(0.005, 1e-4, 1.0, unit="s", read_only=True,
+    command_timeout: float = spec(0.003, 1e-4, 1.0, unit="s", read_only=True,
                                   doc="watchdog: a command older than this applies 0 V")
     hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
                                 doc="|hub angle| beyond this latches 0 V until /fjm/reset; "

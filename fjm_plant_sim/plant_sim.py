@@ -65,7 +65,7 @@ class PlantSimConfig:
     voltage_limit: float = spec(0.0, 0.0, 1e6, unit="V", read_only=True,
                                 doc="clamp on the applied voltage; default and 0: the profile's "
                                     "(10 V srv02, none paper)")
-    command_timeout: float = spec(0.005, 1e-4, 10.0, unit="s", read_only=True,
+    command_timeout: float = spec(0.003, 1e-4, 10.0, unit="s", read_only=True,
                                   doc="real-time watchdog: older commands apply 0 V")
     lockstep: bool = spec(False, read_only=True, choices=(False, True),
                           doc="advance only on the command of each sample")

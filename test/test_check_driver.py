@@ -157,7 +157,7 @@ def test_contract_reads_options_over_declared_parameters():
     c = cd.contract_from({"voltage_limit": 10.0, "hub_limit_deg": 90.0, "rate_hz": 500.0}, opts)
     assert c.voltage_limit is None and c.source["voltage_limit"] == "option"
     assert c.hub_limit == pytest.approx(math.pi / 2) and c.rate_hz == 500.0
-    assert c.command_timeout == 0.005 and c.source["command_timeout"] == "contract default"
+    assert c.command_timeout == 0.003 and c.source["command_timeout"] == "contract default"
     c = cd.contract_from({}, cd.parse_args([]))
     assert c.voltage_limit is None and c.hub_limit is None and c.source["hub_limit_deg"] == "not declared"
 

@@ -7,7 +7,7 @@ While a command source is down the plant applies 0 V and the hub coasts (tens of
 second from a swing); the hub-angle latch is set to 360 degrees here so that a coast does not
 need ``/fjm/reset`` before control can resume.
 
-The graph runs at :data:`RATE_HZ` = 500 Hz: six Python nodes and the probe at 1 kHz on a shared
+The graph runs at :data:`RATE_HZ` = 500 Hz (``FJM_FAULT_RATE_HZ`` overrides it, e.g. 1000 for the 1 kHz figures): six Python nodes and the probe at 1 kHz on a shared
 2-core machine made the plant tick at 770-900 Hz with 70-83 % of the commands late, and the
 probe's view of which sample was newest then lags by several ticks (test_ros_graph.py runs at
 500 Hz for the same reason; the 1 kHz figures are in docs/interfaces.md). A probe records every
@@ -18,7 +18,6 @@ reports; the tolerance of each assertion is derived beside it. The figures are p
 
 from __future__ import annotations
 
-import itertools
 import json
 import math
 import os
@@ -29,20 +28,18 @@ import time
 
 import psutil
 import pytest
-from rosgraph import BIN, Probe, env_for
+from rosgraph import BIN, Probe, env_for, new_domain
 
-_DOMAINS = itertools.count()
 
 
 def private_domain() -> int:
-    """A DDS domain of its own (226-232): clear of test/rosgraph.py's 120-201, which other
-    test processes on the machine draw from concurrently, and of ``fjm run``'s 1-100."""
-    return 226 + next(_DOMAINS) % 7
+    """A DDS domain no concurrent test process uses (claimed through test/rosgraph.py)."""
+    return new_domain()
 
 
-RATE_HZ = 500.0
+RATE_HZ = float(os.environ.get("FJM_FAULT_RATE_HZ", "500"))
 DT_NS = int(round(1e9 / RATE_HZ))
-COMMAND_TIMEOUT_NS = 5_000_000
+COMMAND_TIMEOUT_NS = 3_000_000
 """plant_sim ``command_timeout`` (its default)."""
 INPUT_TIMEOUT_NS = 5_000_000
 """mixer ``input_timeout`` (its default)."""

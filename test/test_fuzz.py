@@ -13,7 +13,6 @@ trace, and control resumes on the next good sample).
 from __future__ import annotations
 
 import collections
-import itertools
 import json
 import math
 import random
@@ -25,7 +24,7 @@ import time
 import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
-from rosgraph import BIN, Probe, env_for
+from rosgraph import BIN, Probe, env_for, new_domain
 
 from fjm_control.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.controllers import NCFLC, PDFLC, PDFLCConfig
@@ -33,13 +32,11 @@ from fjm_control.params import specs
 from fjm_control.reference import StepSchedule
 from fjm_control.shapers import StreamingShaper
 
-_DOMAINS = itertools.count()
 
 
 def private_domain() -> int:
-    """A DDS domain of its own (202-225): clear of test/rosgraph.py's 120-201, which other
-    test processes on the machine draw from concurrently, and of ``fjm run``'s 1-100."""
-    return 202 + next(_DOMAINS) % 24
+    """A DDS domain no concurrent test process uses (claimed through test/rosgraph.py)."""
+    return new_domain()
 
 
 MESSAGES = 10_000
