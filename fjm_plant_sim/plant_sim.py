@@ -116,6 +116,7 @@ class PlantSimNode(Node):
                       "lockstep_timeouts": 0, "hub_trips": 0}
         self._stale_pending = 0
         self._had_command = False
+        self._newest_ns: int | None = None
         self._lock = threading.Lock()
         self.clock: SampleClock | None = None
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
@@ -170,20 +171,20 @@ class PlantSimNode(Node):
             set_stamp_ns(clk.clock, ns)
             self.clock_pub.publish(clk)
             self._sent_at = time.monotonic()
-        self.pub.publish(msg)
-        self.stats["samples"] += 1
         with self._lock:
             self._published[ns] = time.monotonic()
             if len(self._published) > 256:
                 del self._published[next(iter(self._published))]
+            self._newest_ns = ns
+        self.pub.publish(msg)
+        self.stats["samples"] += 1
 
     def on_command(self, msg: JointState) -> None:
         try:
             v = read_command(msg)
             ns = read_stamp(msg.header.stamp)
             if not self.config.lockstep:
-                check_answer_stamp(ns, self._cmd[0] if self._cmd is not None else self.t0_ns,
-                                   self.stamp_ns(self.k - 1) if self.t0_ns is not None and self.k > 0 else None)
+                check_answer_stamp(ns, self._cmd[0] if self._cmd is not None else self.t0_ns, self._newest_ns)
         except BadMessage as exc:
             self.bad(str(exc))
             return
