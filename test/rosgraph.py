@@ -94,6 +94,23 @@ def processes(env: dict[str, str], tmp: pathlib.Path, *nodes: tuple[str, list[st
                 raise AssertionError(f"{exe} did not stop on SIGINT; log:\n{(tmp / f'{exe}.log').read_text()}")
 
 
+def stop_processes(procs: dict[str, subprocess.Popen], grace: float = 15.0) -> dict[str, int | None]:
+    """SIGINT every live process and wait ``grace`` s in all; exit codes (None: had to be killed)."""
+    for p in procs.values():
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    codes: dict[str, int | None] = {}
+    deadline = time.monotonic() + grace
+    for n, p in procs.items():
+        try:
+            codes[n] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+            codes[n] = None
+    return codes
+
+
 class Probe:
     """An rclpy node in the test process on the given domain; spin it with :meth:`spin_until`."""
 

@@ -28,7 +28,7 @@ import time
 
 import psutil
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain
+from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
 
 
 
@@ -117,18 +117,8 @@ class Graph:
         return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
 
     def stop(self) -> dict[str, int | None]:
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        codes = {}
-        deadline = time.monotonic() + 15
-        for n, p in self.procs.items():
-            try:
-                codes[n] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes[n] = p.wait()
-        return codes
+        """SIGINT every process; exit codes (None: had to be killed)."""
+        return stop_processes(self.procs)
 
 
 class Recorder:

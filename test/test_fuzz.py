@@ -17,14 +17,13 @@ import json
 import math
 import random
 import re
-import signal
 import subprocess
 import time
 
 import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
-from rosgraph import BIN, Probe, env_for, new_domain
+from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
 
 from fjm_control.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.controllers import NCFLC, PDFLC, PDFLCConfig
@@ -69,19 +68,7 @@ class Procs:
 
     def stop(self) -> dict[str, int | None]:
         """SIGINT every process; exit codes (None: had to be killed)."""
-        for p in self.procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        codes = {}
-        deadline = time.monotonic() + 15
-        for n, p in self.procs.items():
-            try:
-                codes[n] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
-                codes[n] = None
-        return codes
+        return stop_processes(self.procs)
 
     def log(self, name: str) -> str:
         return (self.tmp / f"{name}.log").read_text()
