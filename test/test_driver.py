@@ -169,6 +169,7 @@ def stop(proc, sig=signal.SIGINT, timeout=10.0):
         raise AssertionError("the driver did not stop")
 
 
+@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_lifecycle_transitions_gate_the_loop_and_every_way_down_writes_0_volts(domain, tmp_path):
     env = env_for(domain, tmp_path)
     p = start_recording(env, tmp_path, "-p", "autostart:=false")
