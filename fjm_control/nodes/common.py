@@ -272,6 +272,25 @@ def make_executor(context: Any = None) -> Any:
     return EventsExecutor(**kw)
 
 
+def spin_nodes(nodes: Sequence[Node], stop: dict) -> None:
+    """Apply the real-time request, spin ``nodes`` on one executor in bounded slices until
+    ``stop["now"]`` or a node is ``finished``, then call each node's ``on_exit`` and drain."""
+    for refused in realtime.from_environment():
+        nodes[0].get_logger().warning(f"real-time request refused: {refused}")
+    executor = make_executor()
+    for node in nodes:
+        executor.add_node(node)
+    while not stop["now"] and rclpy.ok() and not any(getattr(n, "finished", False) for n in nodes):
+        executor.spin_once(timeout_sec=0.1)
+    for node in nodes:
+        on_exit = getattr(node, "on_exit", None)
+        if on_exit is not None:
+            on_exit()
+    for _ in range(3):
+        executor.spin_once(timeout_sec=0.01)
+    executor.shutdown()
+
+
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
     """Init rclpy, build the node, spin it on an EventsExecutor until SIGINT/SIGTERM, clean up.
 
@@ -295,18 +314,7 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"{args[0].rsplit('/', 1)[-1]}: {exc}", file=sys.stderr)
             return 2
-        for refused in realtime.from_environment():
-            node.get_logger().warning(f"real-time request refused: {refused}")
-        executor = make_executor()
-        executor.add_node(node)
-        while not stop["now"] and rclpy.ok() and not getattr(node, "finished", False):
-            executor.spin_once(timeout_sec=0.1)
-        on_exit = getattr(node, "on_exit", None)
-        if on_exit is not None:
-            on_exit()
-            for _ in range(3):
-                executor.spin_once(timeout_sec=0.01)
-        executor.shutdown()
+        spin_nodes([node], stop)
     finally:
         if node is not None:
             node.destroy_node()

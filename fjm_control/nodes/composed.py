@@ -18,8 +18,7 @@ from typing import Any
 
 import rclpy
 
-from ..realtime import from_environment
-from .common import make_executor
+from .common import spin_nodes
 
 CLASSES = {
     "plant_sim": "fjm_plant_sim.plant_sim:PlantSimNode",
@@ -65,20 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as exc:
             print(f"composed: {exc}", file=sys.stderr)
             return 2
-        for refused in from_environment():
-            nodes[0].get_logger().warning(f"real-time request refused: {refused}")
-        ex = make_executor()
-        for node in nodes:
-            ex.add_node(node)
-        while not stop["now"] and rclpy.ok() and not any(getattr(n, "finished", False) for n in nodes):
-            ex.spin_once(timeout_sec=0.1)
-        for node in nodes:
-            on_exit = getattr(node, "on_exit", None)
-            if on_exit is not None:
-                on_exit()
-        for _ in range(3):
-            ex.spin_once(timeout_sec=0.01)
-        ex.shutdown()
+        spin_nodes(nodes, stop)
     finally:
         for node in nodes:
             node.destroy_node()
