@@ -6,6 +6,7 @@ import glob
 import json
 import signal
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -44,6 +45,8 @@ def _stop(proc: subprocess.Popen, log) -> None:
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_recorder_stores_exactly_what_was_published(tmp_path, storage):
+    """Published as the plant publishes (1 kHz, its 1000-deep writer history); a burst into a
+    keep-last-10 writer loses samples in the writer, before the recorder sees them."""
     domain = new_domain()
     env = env_for(domain, tmp_path)
     bag = tmp_path / "bag"
@@ -54,20 +57,22 @@ def test_recorder_stores_exactly_what_was_published(tmp_path, storage):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.nodes.common import LATCHED_QOS, LOOP_QOS, hub_message, set_stamp_ns
+    from fjm_control.nodes.common import LATCHED_QOS, PUBLISH_QOS, hub_message, set_stamp_ns
 
     probe = Probe(domain)
     rng = np.random.default_rng(7)
     sent: dict[str, list] = {JOINT_STATES: [], CMD_PREFIX + "pd_flc": [], VOLTAGE_CMD: []}
     try:
-        pubs = {t: probe.node.create_publisher(JointState, t, LOOP_QOS) for t in sent}
+        pubs = {t: probe.node.create_publisher(JointState, t, PUBLISH_QOS) for t in sent}
         ref = probe.node.create_publisher(Float64MultiArray, REFERENCE, LATCHED_QOS)
         assert probe.spin_until(lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()), 30.0), \
             log.read_text()
         sched = Float64MultiArray()
         sched.data = [0.0, 0.0, 12.5, 0.8726646259971648]
         ref.publish(sched)
+        start = time.monotonic()
         for k in range(1500):
+            time.sleep(max(0.0, start + k * 1e-3 - time.monotonic()))
             ns = 1_765_000_000_000_000_000 + k * 1_000_000 + int(rng.integers(0, 999))
             js = JointState()
             set_stamp_ns(js.header.stamp, ns)
