@@ -100,6 +100,7 @@ VARIANTS: dict[str, dict] = {
     "separate_gc_freeze": {"gc_mode": "freeze"},
     "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
     "separate_realtime_pinned": {"realtime": True, "pin": True},
+    "separate_shm": {"transport": "shm"},
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
 }

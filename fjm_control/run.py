@@ -6,7 +6,9 @@ node with SIGINT (then SIGTERM, then SIGKILL) and prints the metrics of the
 recorded step response (the keys of ``fjm reproduce --json``).
 
 DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
-and on a private ``ROS_DOMAIN_ID`` unless the caller set them.
+and on a private ``ROS_DOMAIN_ID`` unless the caller set them; Fast DDS uses UDP
+on loopback, not shared memory, unless ``--transport`` or
+``FASTDDS_BUILTIN_TRANSPORTS`` says otherwise (:data:`TRANSPORTS`).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 from .closed_loop import SCHEMES
 from .realtime import ENV as REALTIME_ENV, GC_ENV
+from .topics import TRANSPORT_ENV, TRANSPORTS
 
 NODES = {
     "pd_flc": ("plant_sim", "reference", "pd_flc", "mixer"),
@@ -248,8 +251,13 @@ def stop_all(procs: dict[str, subprocess.Popen], grace: float = 5.0) -> dict[str
     return {n: p.wait() for n, p in procs.items()}
 
 
-def ros_env() -> dict[str, str]:
+def ros_env(transport: str | None = None) -> dict[str, str]:
+    """The environment of every node: localhost discovery, a private domain, the transport
+    (``transport`` from :data:`TRANSPORTS`; None keeps the caller's, else ``udp``)."""
     env = dict(os.environ)
+    if transport is not None:
+        env[TRANSPORT_ENV] = TRANSPORTS[transport]
+    env.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     env.setdefault("PYTHONUNBUFFERED", "1")
@@ -260,7 +268,8 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
         out: pathlib.Path | None, log=print, rate_hz: float | None = None,
         bag: pathlib.Path | None = None, storage: str = "mcap", composed: bool = False,
         idle_readers: int = 0, extra_params: tuple[pathlib.Path, ...] = (), realtime: bool = False,
-        gc_mode: str | None = None, plant: str = "plant_sim", pin: bool = False) -> dict:
+        gc_mode: str | None = None, plant: str = "plant_sim", pin: bool = False,
+        transport: str | None = None) -> dict:
     """Run one scheme and return ``{"schemes": {scheme: metrics}, "run": {...}}``.
 
     ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz); ``bag`` also
@@ -272,7 +281,8 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/realtime.py``);
     ``pin`` (with ``realtime``) puts the plant alone on the last CPU and every other node on the
     rest; ``plant="external"`` starts no plant: the controllers run against whatever already publishes
-    the joint states (``fjm_driver`` on a rig, a third-party driver)."""
+    the joint states (``fjm_driver`` on a rig, a third-party driver); ``transport``: see
+    :data:`TRANSPORTS`."""
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
     if not (0.0 < duration < 1e6):
@@ -291,11 +301,14 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
         raise ValueError(f"bag {bag} exists already; a bag is never overwritten")
     if storage not in ("mcap", "sqlite3"):
         raise ValueError(f"storage must be mcap or sqlite3, got {storage!r}")
+    if transport is not None and transport not in TRANSPORTS:
+        raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, got {transport!r}")
     logdir = out / "logs" if out is not None else pathlib.Path(tempfile.mkdtemp(prefix="fjm_run_"))
     logdir.mkdir(parents=True, exist_ok=True)
-    env = ros_env()
+    env = ros_env(transport)
     env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR")})
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
+                                           TRANSPORT_ENV)})
     rec = Recording()
     procs: dict[str, subprocess.Popen] = {}
     if rate_hz is not None and not (1.0 <= rate_hz <= 20000.0):
@@ -463,12 +476,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="external: start no plant, control whatever publishes /fjm/joint_states")
     ap.add_argument("--realtime", action="store_true",
                     help="ask for SCHED_FIFO and locked memory in every node (warns where refused)")
+    ap.add_argument("--transport", choices=tuple(TRANSPORTS), default=None,
+                    help="Fast DDS transport: udp (loopback; the default) or shm (shared memory + UDP)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: print(s, file=sys.stderr)) if a.json else print
     try:
         result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate, a.bag, a.storage,
-                     a.composed, extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant)
+                     a.composed, extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
+                     transport=a.transport)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2

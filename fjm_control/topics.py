@@ -21,3 +21,11 @@ TOPIC_TYPES: dict[str, str] = {
     VOLTAGE_CMD: JOINT_STATE_TYPE,
 }
 """Every topic of the graph and its type: what the recorder records by default."""
+
+TRANSPORT_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
+TRANSPORTS = {"udp": "UDPv4", "shm": "DEFAULT"}
+"""``--transport``: Fast DDS builtin transports. ``udp`` is the default: with shared memory
+(``shm``, Fast DDS's own default, plus UDP) a node killed with ``kill -9`` made Fast DDS block
+the surviving nodes' publishers for 0.33-1 s in about one fault test in four (its port health
+check; eProsima/Fast-DDS issues 6535 and 5469), and loopback UDP cost no measurable latency
+(docs/hardware.md, ``fjm bench`` variant ``separate_shm``)."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import math
+from collections import deque
 from importlib.metadata import entry_points
 from typing import Any, ClassVar
 
@@ -178,6 +179,49 @@ class Guard:
         return self.hub.gate(theta, v)
 
 
+class WatchdogTrips:
+    """Each loss of the command stream, as the driver saw it.
+
+    A *trip* is a period decided at 0 V by the watchdog right after one decided
+    from a command. For each it keeps ``[stamp, zero_s, reported_s]``: the
+    stamp (ns, or None) of the sample that reports the 0 V, and the age (s) of
+    the newest command when 0 V was decided and when that sample was published.
+    """
+
+    def __init__(self, maxlen: int = 1000) -> None:
+        self.count = 0
+        self.log: deque[list] = deque(maxlen=maxlen)
+        self._applying = False
+        self._pending: list | None = None
+        self._received = 0.0
+
+    def update(self, applied: bool, now: float, received: float, report_stamp_ns: int | None = None) -> bool:
+        """One decision at ``now`` (s): ``applied`` whether a command was applied, ``received``
+        (s) when the newest command arrived; True when this decision is a trip."""
+        trip = self._applying and not applied
+        self._applying = applied
+        if trip:
+            self.count += 1
+            self._pending = [report_stamp_ns, now - received, None]
+            self._received = received
+            self.log.append(self._pending)
+        return trip
+
+    def published(self, now: float) -> None:
+        """A sample was published at ``now`` (s): the first after a trip reports its 0 V."""
+        if self._pending is not None:
+            self._pending[2] = now - self._received
+            self._pending = None
+
+    def summary(self) -> dict:
+        """Count and, in ms, the largest ages at the 0 V decision and at its report."""
+        zero = [e[1] for e in self.log]
+        rep = [e[2] for e in self.log if e[2] is not None]
+        return {"trips": self.count,
+                "zero_ms_max": max(zero) * 1e3 if zero else None,
+                "reported_ms_max": max(rep) * 1e3 if rep else None}
+
+
 class DriverCore:
     """The per-sample loop of a driver: ``state, held = sample()``, publish, ``actuate(now)``.
 
@@ -194,6 +238,7 @@ class DriverCore:
         self._cmd: float | None = None
         self._cmd_at = -math.inf
         self.stats = {"samples": 0, "watchdog_zero": 0, "hub_zero": 0}
+        self.trips = WatchdogTrips()
 
     def command(self, volts: float, now: float) -> None:
         self._cmd = volts
@@ -205,17 +250,24 @@ class DriverCore:
         self.stats["samples"] += 1
         return state, self.held
 
-    def actuate(self, now: float) -> float:
-        """Decide and write the voltage for the next period; returns it (V, as applied)."""
+    def actuate(self, now: float, report_stamp_ns: int | None = None) -> float:
+        """Decide and write the voltage for the next period, reported by the sample stamped
+        ``report_stamp_ns``; returns it (V, as applied)."""
         g = self.guard
         age = now - self._cmd_at
-        if self._cmd is None or not g.fresh(age):
+        fresh = self._cmd is not None and g.fresh(age)
+        if not fresh:
             self.stats["watchdog_zero"] += 1
+        self.trips.update(fresh, now, self._cmd_at, report_stamp_ns)
         v = g.output(self.theta, self._cmd, age)
         if g.hub.tripped:
             self.stats["hub_zero"] += 1
         self.held = self.device.write(v)
         return self.held
+
+    def published(self, now: float) -> None:
+        """The sample from :meth:`sample` was published at ``now`` (s, the clock of :meth:`actuate`)."""
+        self.trips.published(now)
 
     def idle(self) -> None:
         """Forget the newest command; the next period is reported as 0 V."""

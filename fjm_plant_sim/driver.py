@@ -34,6 +34,7 @@ from fjm_control.nodes.common import (
     declare_config, read_command, run_node, set_stamp_ns,
 )
 from fjm_control.params import check, spec
+from fjm_control.topics import TRANSPORT_ENV, TRANSPORTS
 
 from .device import DEVICES, Device, DeviceError, DriverCore, Guard, State, device_classes
 from .plant_sim import RESET
@@ -210,9 +211,16 @@ class DriverNode(LifecycleNode):
             state, held = core.sample()
             if not all(-math.inf < v < math.inf for v in state):
                 raise DeviceError(f"non-finite reading {state}")
-            self.pub.publish(self.make_message(ns, state, held))
+            msg = self.make_message(ns, state, held)
+            core.published(time.monotonic())
+            self.pub.publish(msg)
             was = core.guard.hub.tripped
+            trips = core.trips.count
             core.actuate(time.monotonic())
+            if core.trips.count != trips:
+                self.get_logger().warning(
+                    f"watchdog: no command for {core.trips.log[-1][1] * 1e3:.1f} ms, 0 V applied "
+                    f"({core.trips.count} times so far)", throttle_duration_sec=1.0)
         except Exception as exc:
             self.fault(exc)
             return
@@ -233,7 +241,7 @@ class DriverNode(LifecycleNode):
         return self._state_machine.current_state[1]
 
     def on_exit(self) -> None:
-        stats = self.core.stats if self.core is not None else {}
+        stats = {**self.core.stats, "watchdog": self.core.trips.summary()} if self.core is not None else {}
         if self.lifecycle_state() != "finalized":
             self.trigger_shutdown()
         self.get_logger().info(f"fjm_driver stopping at 0 V: {stats}, bad input {self.bad.counts}")
@@ -247,6 +255,7 @@ def main(argv: list[str] | None = None, *, device_cls: type[Device] | None = Non
          guard_cls: type[Guard] = Guard, node_cls: type[DriverNode] = DriverNode) -> int:
     """Run the driver (or ``node_cls``) until SIGINT/SIGTERM; exit 2 if start-up fails."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
 
     def factory() -> DriverNode:
         node = node_cls(device_cls=device_cls, guard_cls=guard_cls)

@@ -46,6 +46,7 @@ from fjm_control.nodes.common import (
 from fjm_control.params import check, spec, specs
 
 from .clock import SampleClock
+from .device import WatchdogTrips
 from .model import PROFILES, HubLimit, Plant, Sensor, profile
 
 RESET = "/fjm/reset"
@@ -116,6 +117,7 @@ class PlantSimNode(Node):
                       "lockstep_timeouts": 0, "hub_trips": 0}
         self._stale_pending = 0
         self._had_command = False
+        self.trips = WatchdogTrips()
         self._newest_ns: int | None = None
         self._lock = threading.Lock()
         self.clock: SampleClock | None = None
@@ -176,6 +178,7 @@ class PlantSimNode(Node):
             if len(self._published) > 256:
                 del self._published[next(iter(self._published))]
             self._newest_ns = ns
+        self.trips.published(time.monotonic())
         self.pub.publish(msg)
         self.stats["samples"] += 1
 
@@ -241,7 +244,14 @@ class PlantSimNode(Node):
             self.v_hold = self.plant.last_applied
         self.publish_sample()
         cmd = self._cmd
-        if cmd is not None and time.monotonic() - cmd[2] <= self.config.command_timeout:
+        now = time.monotonic()
+        received = cmd[2] if cmd is not None else -math.inf
+        age = now - received
+        fresh = age <= self.config.command_timeout
+        if self.trips.update(fresh, now, received, self.stamp_ns(self.k + 1)):
+            self.get_logger().warning(f"watchdog: no command for {age * 1e3:.1f} ms, 0 V applied "
+                                      f"({self.trips.count} times so far)", throttle_duration_sec=1.0)
+        if fresh:
             if cmd[0] != self.stamp_ns(self.k - 1):
                 self.stats["late"] += 1
             self.v_hold = self.plant.saturate(cmd[1])
@@ -292,7 +302,7 @@ class PlantSimNode(Node):
     def summary(self) -> dict:
         """Counters and loop timing over the last :data:`STATS_WINDOW` samples: latency (sample
         published -> its command received) and period jitter (|tick interval - period|), in µs."""
-        out: dict = {**self.stats, "bad_input": dict(self.bad.counts)}
+        out: dict = {**self.stats, "bad_input": dict(self.bad.counts), "watchdog": self.trips.summary()}
         if len(self.tick_s) > 2:
             ticks = np.asarray(self.tick_s)
             out["rate_hz"] = (len(ticks) - 1) / (ticks[-1] - ticks[0])
@@ -309,7 +319,7 @@ class PlantSimNode(Node):
         self.get_logger().info(f"plant_sim stopping: {summary}")
         if self.stats_file:
             with open(self.stats_file, "w") as f:
-                json.dump(summary, f)
+                json.dump({**summary, "watchdog_trips": list(self.trips.log)}, f)
 
 
 def _percentiles(v: np.ndarray) -> dict[str, float]:

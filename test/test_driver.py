@@ -80,6 +80,29 @@ def test_driver_core_reports_the_voltage_held_over_the_period_that_ended():
     core.stop()
 
 
+def test_each_loss_of_the_command_stream_is_logged_once_with_its_ages():
+    dev = SimulatedDevice(SimulatedDeviceConfig("srv02"), 1e-3)
+    dev.open()
+    core = DriverCore(dev, Guard(10.0, 0.003, None))
+    applied = []
+    for k in range(12):
+        t = k * 1e-3
+        if k in (1, 2, 9):
+            core.command(2.0, t - 2e-4)
+        core.sample()
+        core.published(t + 1e-5)
+        applied.append(core.actuate(t + 5e-5, report_stamp_ns=k + 1))
+    assert applied == [0.0] + [2.0] * 4 + [0.0] * 4 + [2.0] * 3
+    assert core.trips.count == 1 and core.stats["watchdog_zero"] == 5
+    ((stamp, zero, reported),) = core.trips.log
+    assert stamp == 6
+    assert zero == pytest.approx(5e-3 + 5e-5 - (2e-3 - 2e-4))
+    assert reported == pytest.approx(6e-3 + 1e-5 - (2e-3 - 2e-4))
+    assert core.trips.summary() == {"trips": 1, "zero_ms_max": pytest.approx(zero * 1e3),
+                                    "reported_ms_max": pytest.approx(reported * 1e3)}
+    core.stop()
+
+
 def test_simulated_device_needs_open_and_saturates_at_its_range():
     dev = SimulatedDevice(SimulatedDeviceConfig("srv02"), 1e-3)
     with pytest.raises(DeviceError):

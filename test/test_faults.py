@@ -56,7 +56,8 @@ def params_file(tmp: pathlib.Path) -> pathlib.Path:
     times = [round(i * STEP_PERIOD, 3) for i in range(n)]
     steps = [STEP_DEG if i % 2 == 0 else -STEP_DEG for i in range(n)]
     text = {
-        "plant_sim": {"rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT_NS * 1e-9, "hub_limit_deg": 360.0},
+        "plant_sim": {"rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT_NS * 1e-9, "hub_limit_deg": 360.0,
+                      "stats_file": str(tmp / "plant_stats.json")},
         "reference": {"step_times": times, "steps_deg": steps},
         "zvdd_shaper": {"rate_hz": RATE_HZ},
         "pd_flc": {"rate_hz": RATE_HZ, "use_shaped_reference": True},
@@ -181,21 +182,49 @@ class Recorder:
         return out[::-1]
 
 
-def time_to_zero(rec: Recorder, t_kill: float, t_restart: float) -> dict[str, float]:
-    """After the last command the plant received: (s) from its stamp and from the newest sample
-    at its receipt to the start of the first period the plant reports at 0 V, which must last
-    until the restart."""
+def after_kill(stamps, kill_ns: int) -> list[int]:
+    """Stamps of samples published after the kill (system time ``kill_ns``). A sample's stamp is
+    never later than its publication, bar the first tick's lateness (well under 5 ms): a command
+    answering one cannot come from the killed node. (The probe's receipt times cannot tell: a
+    starved probe receives commands sent before the kill long after it.)"""
+    return sorted(s for s in stamps if s > kill_ns + 5_000_000)
+
+
+def time_to_zero(rec: Recorder, kill_ns: int, t_restart: float) -> dict[str, float]:
+    """The plant's samples after the last command that reached it, the command whose stamp is
+    the newest the probe saw before the restart (no newer one can have reached the plant: the
+    probe and the plant read the same reliable stream). That command's value must be reported
+    for a run of samples, then 0 V until the restart: the voltage never comes back without a
+    command. (A 0 V sample *before* its first report is a late command: the watchdog zeroed a
+    period while it was on its way.) Returned, in stamp time: ``held_ms`` from its first to its
+    last report, ``from_stamp_ms`` from its stamp to the first period at 0 V (what the plant
+    held it for plus the command's latency), and ``zero_stamp``, the stamp of the first sample
+    reporting 0 V, to look up the plant's own wall-clock figures."""
     before = rec.received("vcmd", 0.0, t_restart)
     s_last = max(before)
-    s_rx = before[s_last][2]
-    late = rec.received("vcmd", t_kill + 0.05, t_restart)
-    assert late == {}, f"{len(late)} commands reached the plant after their source was killed"
-    after = [(s, e, rx) for s, e, rx in rec.js if s > s_last and rx < t_restart]
-    first_zero = next(s for s, e, _ in after if e == 0.0)
-    assert all(e == 0.0 for s, e, _ in after if s >= first_zero), "the voltage came back without a command source"
-    return {"from_stamp_ms": (first_zero - DT_NS - s_last) * 1e-6,
-            "from_receipt_ms": (first_zero - DT_NS - s_rx) * 1e-6,
-            "command_latency_ms": (s_rx - s_last) * 1e-6}
+    v_last = before[s_last][0]
+    late = after_kill(before, kill_ns)
+    assert late == [], f"{len(late)} commands answered samples published after their source was killed"
+    after = [(s, e) for s, e, rx in rec.js if s > s_last and rx < t_restart]
+    trace = [(round((s - s_last) * 1e-6, 3), e) for s, e in after[:40]]
+    first = next((i for i, (_, e) in enumerate(after) if e == v_last), None)
+    assert first is not None, f"the last command ({v_last} V) was never applied: {trace}"
+    zero = next((i for i in range(first, len(after)) if after[i][1] == 0.0), None)
+    assert zero is not None, f"the last command was never released: {trace}"
+    assert all(e == v_last for _, e in after[first:zero]), f"another voltage while holding the last: {trace}"
+    assert all(e == 0.0 for _, e in after[zero:]), f"the voltage came back without a command source: {trace}"
+    return {"held_ms": (after[zero - 1][0] - after[first][0] + DT_NS) * 1e-6,
+            "from_stamp_ms": (after[zero][0] - DT_NS - s_last) * 1e-6,
+            "zero_stamp": after[zero][0]}
+
+
+def plant_trip(stats: dict, stamp: int) -> dict[str, float]:
+    """The plant's record of the watchdog trip reported by the sample stamped ``stamp``: ages (ms)
+    of the newest command when the plant decided 0 V and when it reported it."""
+    trips = {s: (z, r) for s, z, r in stats["watchdog_trips"]}
+    assert stamp in trips, f"the plant logged no watchdog trip for the 0 V sample {stamp}"
+    z, r = trips[stamp]
+    return {"zero_ms": round(z * 1e3, 3), "reported_ms": round(r * 1e3, 3) if r is not None else None}
 
 
 def nc_term_dropped(rec: Recorder, t_kill: float, t_restart: float) -> dict[str, float]:
@@ -219,6 +248,19 @@ def share_nonzero(rec: Recorder, after: float, before: float) -> float:
     command source gives 0; a loaded machine's late commands give a few per cent)."""
     window = rec.samples(after, before)
     return sum(1 for _, e, _ in window if e != 0.0) / max(1, len(window))
+
+
+def zero_runs(rec: Recorder, t_kill: float, t_restart: float) -> list[tuple[float, int]]:
+    """Runs of 0 V samples between the kill and the restart: (receipt s after the kill, length)."""
+    out: list[tuple[float, int]] = []
+    prev = False
+    for _, e, rx in rec.samples(t_kill, t_restart):
+        if e == 0.0:
+            if not prev:
+                out.append((round(rx - t_kill, 3), 0))
+            out[-1] = (out[-1][0], out[-1][1] + 1)
+        prev = e == 0.0
+    return out
 
 
 def fastdds_shm_clean(env: dict) -> subprocess.CompletedProcess:
@@ -251,11 +293,13 @@ def test_kill_each_node_then_the_plant(tmp_path):
 
         t = time.monotonic()
         assert spin(probe, lambda: flowing(t), 90.0), ("the graph never ran", graph.dead())
-        for victim in ("nc_flc", "reference", "zvdd_shaper", "pd_flc", "mixer", "plant_sim"):
+        # The plant goes first, so that the instance that replaces it sees the other kills and
+        # writes its watchdog log (plant_stats.json) when the graph stops.
+        for victim in ("plant_sim", "nc_flc", "reference", "zvdd_shaper", "pd_flc", "mixer"):
             t = time.monotonic()
             assert spin(probe, lambda: flowing(t), 60.0), (f"no steady control before killing {victim}",
                                                            graph.dead())
-            t_kill = time.monotonic()
+            t_kill, kill_ns = time.monotonic(), time.time_ns()
             graph.kill(victim)
             spin(probe, lambda: False, 0.5)
             t_restart = time.monotonic()
@@ -275,21 +319,22 @@ def test_kill_each_node_then_the_plant(tmp_path):
             t_end = time.monotonic()
             f: dict = {"kept_control": round(share_nonzero(rec, t_kill + 0.05, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
-                f |= time_to_zero(rec, t_kill, t_restart)
-                # The receipt falls less than a tick after the newest sample, and the watchdog
-                # zeroes the first tick more than command_timeout after the receipt: < timeout +
-                # 2 ticks from that sample; the probe may see the newest sample a tick late: + 1.
-                assert f["from_receipt_ms"] <= (COMMAND_TIMEOUT_NS + 3 * DT_NS) * 1e-6, f
+                f |= time_to_zero(rec, kill_ns, t_restart)
+                # Ticks are on the grid or late, one per grid point: the ticks that find the
+                # command younger than command_timeout span at most timeout + 1 tick, + 1 for a
+                # late tick just after the receipt.
+                assert f["held_ms"] <= (COMMAND_TIMEOUT_NS + 2 * DT_NS) * 1e-6, f
             elif victim == "nc_flc":
                 f |= nc_term_dropped(rec, t_kill, t_restart)
                 # The mixer holds the last term input_timeout after receiving it, which is
                 # nc_latency after its stamp; + 1 tick of quantisation, + 1 tick of probe lag.
                 assert f["drop_ms"] <= (INPUT_TIMEOUT_NS + 2 * DT_NS) * 1e-6 + f["nc_latency_ms"], f
-                assert f["kept_control"] > 0.5, f
+                assert f["kept_control"] > 0.5, (f, zero_runs(rec, t_kill, t_restart))
             elif victim in ("reference", "zvdd_shaper"):
-                assert f["kept_control"] > 0.5, f"control lost when {victim} died: {f}"
+                assert f["kept_control"] > 0.5, (f"control lost when {victim} died: {f}",
+                                                 zero_runs(rec, t_kill, t_restart))
                 if victim == "zvdd_shaper":
-                    assert rec.received("shaped", t_kill + 0.05, t_restart) == {}
+                    assert after_kill(rec.received("shaped", 0.0, t_restart), kill_ns) == []
             else:
                 new = [s for s, _, rx in rec.js if rx > t_restart]
                 assert min(new) > last_old
@@ -306,6 +351,14 @@ def test_kill_each_node_then_the_plant(tmp_path):
         cleaned = fastdds_shm_clean(env)
     assert codes == {n: 0 for n in codes}, codes
     assert cleaned.returncode == 0 and "psutil" not in cleaned.stdout + cleaned.stderr, cleaned
+    stats = json.loads((tmp_path / "plant_stats.json").read_text())
+    for victim in ("pd_flc", "mixer"):
+        f = figures[victim]
+        f |= plant_trip(stats, f.pop("zero_stamp"))
+        # 0 V is decided at the first tick after the command is timeout old (+ 1 tick), or a
+        # tick later if that tick is late; it is reported by the next sample (+ 1 tick).
+        assert COMMAND_TIMEOUT_NS * 1e-6 < f["zero_ms"] <= (COMMAND_TIMEOUT_NS + 2 * DT_NS) * 1e-6, f
+        assert f["reported_ms"] <= (COMMAND_TIMEOUT_NS + 3 * DT_NS) * 1e-6, f
     print("\nfaults:", json.dumps(figures))
     (tmp_path / "figures.json").write_text(json.dumps(figures))
 
@@ -329,7 +382,8 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     samples at 0 V (from the run's own bag, whose recorder stops last), and no segment a node
     created left in /dev/shm. No probe takes part: Fast DDS keeps the port segments a process has
     talked to until that process exits, which would be the test's own. The hub latch is widened
-    so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide a wrong order)."""
+    so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide a wrong order).
+    The run uses shared memory (``--transport shm``): the default, UDP, leaves no segments."""
     import re
 
     from fjm_control.bag import read_bag
@@ -342,6 +396,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 360.0\n"
                        "reference:\n  ros__parameters:\n    steps_deg: [20.0]\n")
     run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", "60",
+                            "--transport", "shm",
                             "--out", str(out), "--bag", str(bag), "--params-file", str(overlay)],
                            env=env, stdout=log, stderr=subprocess.STDOUT)
     ref_log = out / "logs" / "reference.log"

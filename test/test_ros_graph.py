@@ -3,6 +3,7 @@
 Timing is not asserted here (the machine is shared); the figures are in the benchmark.
 """
 
+import json
 import subprocess
 
 import numpy as np
@@ -101,7 +102,9 @@ def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
 
     probe.node.create_subscription(JointState, JOINT_STATES, on_sample, LOOP_QOS)
     try:
-        with processes(env, tmp_path, ("plant_sim", ["--ros-args", "-p", "wait_for_subscribers:=1"])):
+        stats = tmp_path / "plant_stats.json"
+        with processes(env, tmp_path, ("plant_sim", ["--ros-args", "-p", "wait_for_subscribers:=1",
+                                                     "-p", f"stats_file:={stats}"])):
             assert probe.spin_until(lambda: sum(1 for _, e in samples if e == 2.0) > 200, 20.0)
             state["answer"] = False
             stop_at = samples[-1][0]
@@ -112,6 +115,11 @@ def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
     first_zero = next(ns for ns, e in after if e == 0.0)
     assert all(e == 0.0 for ns, e in after if ns >= first_zero)
     assert (first_zero - stop_at) * 1e-9 <= 0.005 + 0.003
+    trips = {s: (z, r) for s, z, r in json.loads(stats.read_text())["watchdog_trips"]}
+    zero, reported = trips[first_zero]
+    # Decided at the first tick after the newest command is 3 ms old (+ 1 ms; + 2 ms of slack for
+    # a late tick on a shared machine); reported by the sample published at the next tick.
+    assert 0.003 < zero <= 0.006 and zero < reported <= zero + 0.003, (zero, reported)
 
 
 def _pd_flc_probe(probe, outputs):
