@@ -25,7 +25,7 @@ TOPIC_TYPES: dict[str, str] = {
 TRANSPORT_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
 TRANSPORTS = {"udp": "UDPv4", "shm": "DEFAULT"}
 """``--transport``: Fast DDS builtin transports. ``udp`` is the default: with shared memory
-(``shm``, Fast DDS's own default, plus UDP) a node killed with ``kill -9`` made Fast DDS block
-the surviving nodes' publishers for 0.33-1 s in about one fault test in four (its port health
-check; eProsima/Fast-DDS issues 6535 and 5469), and loopback UDP cost no measurable latency
-(docs/hardware.md, ``fjm bench`` variant ``separate_shm``)."""
+(``shm``, Fast DDS's own default, plus UDP), after a ``kill -9`` of one node, surviving nodes
+stalled for 0.33-1 s in 4 of 17 fault-test runs at 1 kHz (over UDP in none of 13), and loopback
+UDP cost no measurable latency (docs/hardware.md, section 6; ``fjm bench`` variant
+``separate_shm``)."""

@@ -68,7 +68,7 @@ def _release() -> None:
 def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_LOG_DIR=str(tmp / "roslog"), PYTHONUNBUFFERED="1")
+               ROS_LOG_DIR=str(tmp / "roslog"), PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
     env.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
     return env
 
@@ -98,7 +98,8 @@ def processes(env: dict[str, str], tmp: pathlib.Path, *nodes: tuple[str, list[st
 
 
 def stop_processes(procs: dict[str, subprocess.Popen], grace: float = 15.0) -> dict[str, int | None]:
-    """SIGINT every live process and wait ``grace`` s in all; exit codes (None: had to be killed)."""
+    """SIGINT every live process and wait ``grace`` s in all; exit codes (None: had to be
+    killed, by SIGABRT first, so that ``PYTHONFAULTHANDLER`` writes its stacks to its log)."""
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -108,8 +109,12 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace: float = 15.0) -> d
         try:
             codes[n] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
+            p.send_signal(signal.SIGABRT)
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
             codes[n] = None
     return codes
 

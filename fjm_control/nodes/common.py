@@ -21,7 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .. import realtime
+from .. import entry, realtime
 from ..params import Spec, check_value, specs
 from ..reference import StepSchedule
 
@@ -306,6 +306,9 @@ def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if entry.RECEIVED:
+        rclpy.try_shutdown()
+        return 0
     node = None
     code = 0
     try:

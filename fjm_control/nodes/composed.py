@@ -18,6 +18,7 @@ from typing import Any
 
 import rclpy
 
+from .. import entry
 from .common import spin_nodes
 
 CLASSES = {
@@ -56,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = {"now": False}
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.__setitem__("now", True))
+    stop["now"] = bool(entry.RECEIVED)
     nodes: list[Any] = []
     try:
         try:

@@ -1,0 +1,57 @@
+"""fjm_control/entry.py: a signal at any moment of a node's start-up stops it."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import pytest
+from rosgraph import BIN, env_for, new_domain
+
+SELF_INTERRUPTING = textwrap.dedent("""
+    import os, signal
+    os.kill(os.getpid(), signal.SIGINT)
+    from fjm_control.nodes.common import run_node
+
+    def factory():
+        raise SystemExit("the node was built after the signal")
+
+    def main():
+        return run_node(factory, ["self_interrupting"])
+""")
+
+
+@pytest.mark.parametrize("wrapped", [True, False])
+def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path, wrapped):
+    (tmp_path / "self_interrupting.py").write_text(SELF_INTERRUPTING)
+    code = ("import sys; from fjm_control.entry import _entry; sys.exit(_entry('self_interrupting:main')())"
+            if wrapped else "import sys, self_interrupting; sys.exit(self_interrupting.main())")
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    if wrapped:
+        assert p.returncode == 0, p.stderr
+    else:
+        assert p.returncode != 0 and "KeyboardInterrupt" in p.stderr, (p.returncode, p.stderr)
+
+
+def test_every_node_executable_goes_through_the_entry_module():
+    for exe in ("plant_sim", "fjm_driver", "reference", "zvdd_shaper", "pd_flc", "nc_flc", "mixer", "recorder",
+                "composed"):
+        assert f"from fjm_control.entry import {exe}" in (BIN / exe).read_text(), exe
+
+
+@pytest.mark.parametrize("delay", [0.1, 0.3, 0.6, 0.9, 1.2, 2.5])
+def test_sigint_at_any_moment_of_start_up_ends_the_node_cleanly(tmp_path, delay):
+    env = env_for(new_domain(), tmp_path)
+    p = subprocess.Popen([str(BIN / "zvdd_shaper")], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    try:
+        out, _ = p.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        raise AssertionError(f"still running 20 s after a SIGINT {delay} s into start-up:\n{p.communicate()[0]}")
+    assert p.returncode == 0, out
