@@ -84,7 +84,8 @@ class Settings:
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
-                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_timer_clock", "separate_realtime",
+                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_shm", "separate_timer_clock",
+                                                      "separate_realtime",
                                                       "separate_gc_freeze",
                                                       "separate_realtime_gc_freeze",
                                                       "separate_realtime_pinned", "composed",
