@@ -84,7 +84,7 @@ class Settings:
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
-                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_shm", "separate_timer_clock",
+                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_udp", "separate_timer_clock",
                                                       "separate_realtime",
                                                       "separate_gc_freeze",
                                                       "separate_realtime_gc_freeze",
@@ -101,7 +101,7 @@ VARIANTS: dict[str, dict] = {
     "separate_gc_freeze": {"gc_mode": "freeze"},
     "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
     "separate_realtime_pinned": {"realtime": True, "pin": True},
-    "separate_shm": {"transport": "shm"},
+    "separate_udp": {"transport": "udp"},
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
 }

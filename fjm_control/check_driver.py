@@ -761,10 +761,8 @@ def run(options: argparse.Namespace, log: Callable[[str], None] = print) -> tupl
     from rclpy.context import Context as RclContext
 
     from .nodes.common import JOINT_STATES, VOLTAGE_CMD, make_executor
-    from .topics import TRANSPORT_ENV, TRANSPORTS
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
     context = RclContext()
     rclpy.init(context=context)
     checker = CheckerNode(context)

@@ -6,9 +6,8 @@ node with SIGINT (then SIGTERM, then SIGKILL) and prints the metrics of the
 recorded step response (the keys of ``fjm reproduce --json``).
 
 DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
-and on a private ``ROS_DOMAIN_ID`` unless the caller set them; Fast DDS uses UDP
-on loopback, not shared memory, unless ``--transport`` or
-``FASTDDS_BUILTIN_TRANSPORTS`` says otherwise (:data:`TRANSPORTS`).
+and on a private ``ROS_DOMAIN_ID`` unless the caller set them; ``--transport``
+chooses Fast DDS's transport (:data:`~fjm_control.topics.TRANSPORTS`).
 """
 
 from __future__ import annotations
@@ -252,12 +251,11 @@ def stop_all(procs: dict[str, subprocess.Popen], grace: float = 5.0) -> dict[str
 
 
 def ros_env(transport: str | None = None) -> dict[str, str]:
-    """The environment of every node: localhost discovery, a private domain, the transport
-    (``transport`` from :data:`TRANSPORTS`; None keeps the caller's, else ``udp``)."""
+    """The environment of every node: localhost discovery, a private domain, and the transport
+    (``transport`` from :data:`TRANSPORTS`; None keeps the caller's environment)."""
     env = dict(os.environ)
     if transport is not None:
         env[TRANSPORT_ENV] = TRANSPORTS[transport]
-    env.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     env.setdefault("PYTHONUNBUFFERED", "1")
@@ -308,7 +306,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     env = ros_env(transport)
     env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
-                                           TRANSPORT_ENV)})
+                                           TRANSPORT_ENV) if k in env})
     rec = Recording()
     procs: dict[str, subprocess.Popen] = {}
     if rate_hz is not None and not (1.0 <= rate_hz <= 20000.0):
@@ -477,7 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--realtime", action="store_true",
                     help="ask for SCHED_FIFO and locked memory in every node (warns where refused)")
     ap.add_argument("--transport", choices=tuple(TRANSPORTS), default=None,
-                    help="Fast DDS transport: udp (loopback; the default) or shm (shared memory + UDP)")
+                    help="Fast DDS transport: shm (Fast DDS's default: shared memory + UDP) or udp (UDP only); "
+                         "default: the environment's (FASTDDS_BUILTIN_TRANSPORTS)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: print(s, file=sys.stderr)) if a.json else print

@@ -24,8 +24,6 @@ TOPIC_TYPES: dict[str, str] = {
 
 TRANSPORT_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
 TRANSPORTS = {"udp": "UDPv4", "shm": "DEFAULT"}
-"""``--transport``: Fast DDS builtin transports. ``udp`` is the default: with shared memory
-(``shm``, Fast DDS's own default, plus UDP), after a ``kill -9`` of one node, surviving nodes
-stalled for 0.33-1 s in 4 of 17 fault-test runs at 1 kHz (over UDP in none of 13), and loopback
-UDP cost no measurable latency (docs/hardware.md, section 6; ``fjm bench`` variant
-``separate_shm``)."""
+"""``fjm run --transport``: Fast DDS builtin transports (``shm`` is Fast DDS's own default,
+shared memory plus UDP; ``udp`` is UDP alone, on loopback here). Without the option a node keeps
+whatever the environment says (docs/hardware.md, section 6)."""

@@ -34,7 +34,6 @@ from fjm_control.nodes.common import (
     declare_config, read_command, run_node, set_stamp_ns,
 )
 from fjm_control.params import check, spec
-from fjm_control.topics import TRANSPORT_ENV, TRANSPORTS
 
 from .device import DEVICES, Device, DeviceError, DriverCore, Guard, State, device_classes
 from .plant_sim import RESET
@@ -255,7 +254,6 @@ def main(argv: list[str] | None = None, *, device_cls: type[Device] | None = Non
          guard_cls: type[Guard] = Guard, node_cls: type[DriverNode] = DriverNode) -> int:
     """Run the driver (or ``node_cls``) until SIGINT/SIGTERM; exit 2 if start-up fails."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
 
     def factory() -> DriverNode:
         node = node_cls(device_cls=device_cls, guard_cls=guard_cls)

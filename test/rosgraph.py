@@ -12,8 +12,6 @@ import subprocess
 import sys
 import time
 
-from fjm_control.topics import TRANSPORT_ENV, TRANSPORTS
-
 BIN = pathlib.Path(sys.executable).parent
 _DOMAINS = itertools.count(os.getpid() % 82)
 _CLAIMS = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "fjm_test_domains"
@@ -69,7 +67,6 @@ def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_LOG_DIR=str(tmp / "roslog"), PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
-    env.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
     return env
 
 
@@ -128,7 +125,6 @@ class Probe:
 
         from fjm_control.nodes.common import make_executor
 
-        os.environ.setdefault(TRANSPORT_ENV, TRANSPORTS["udp"])
         self.rclpy = rclpy
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain)

@@ -396,7 +396,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     created left in /dev/shm. No probe takes part: Fast DDS keeps the port segments a process has
     talked to until that process exits, which would be the test's own. The hub latch is widened
     so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide a wrong order).
-    The run uses shared memory (``--transport shm``): the default, UDP, leaves no segments."""
+    The run names shared memory (``--transport shm``), the transport that leaves segments."""
     import re
 
     from fjm_control.bag import read_bag

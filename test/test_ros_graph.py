@@ -205,3 +205,15 @@ def test_a_bad_parameter_at_start_up_is_refused_with_its_name_and_range(exe, arg
     assert p.returncode == 2, p.stdout + p.stderr
     for w in words:
         assert w in p.stderr, p.stderr
+
+
+def test_the_transport_choice_reaches_the_nodes_environment_and_nothing_else(monkeypatch):
+    monkeypatch.delenv("FASTDDS_BUILTIN_TRANSPORTS", raising=False)
+    assert "FASTDDS_BUILTIN_TRANSPORTS" not in fjm_run.ros_env()
+    assert fjm_run.ros_env("udp")["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
+    assert fjm_run.ros_env("shm")["FASTDDS_BUILTIN_TRANSPORTS"] == "DEFAULT"
+    monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", "SHM")
+    assert fjm_run.ros_env()["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM"
+    assert fjm_run.ros_env("udp")["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
+    with pytest.raises(ValueError, match="transport must be one of udp, shm"):
+        fjm_run.run("pd_flc", 1.0, False, None, None, transport="tcp")
