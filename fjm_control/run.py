@@ -7,7 +7,7 @@ recorded step response (the keys of ``fjm reproduce --json``).
 
 DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
 and on a private ``ROS_DOMAIN_ID`` unless the caller set them; ``--transport``
-chooses Fast DDS's transport (:data:`~fjm_control.topics.TRANSPORTS`).
+chooses Fast DDS's transport (:data:`TRANSPORTS`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ import numpy as np
 
 from .closed_loop import SCHEMES
 from .realtime import ENV as REALTIME_ENV, GC_ENV
-from .topics import TRANSPORT_ENV, TRANSPORTS
 
 NODES = {
     "pd_flc": ("plant_sim", "reference", "pd_flc", "mixer"),
@@ -248,6 +247,13 @@ def stop_all(procs: dict[str, subprocess.Popen], grace: float = 5.0) -> dict[str
         while time.monotonic() < deadline and any(p.poll() is None for p in procs.values()):
             time.sleep(0.02)
     return {n: p.wait() for n, p in procs.items()}
+
+
+TRANSPORT_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
+TRANSPORTS = {"udp": "UDPv4", "shm": "DEFAULT"}
+"""``--transport``: Fast DDS builtin transports (``shm`` is Fast DDS's own default,
+shared memory plus UDP; ``udp`` is UDP alone, on loopback here). Without the option a node keeps
+whatever the environment says (docs/hardware.md, section 6)."""
 
 
 def ros_env(transport: str | None = None) -> dict[str, str]:

@@ -21,9 +21,3 @@ TOPIC_TYPES: dict[str, str] = {
     VOLTAGE_CMD: JOINT_STATE_TYPE,
 }
 """Every topic of the graph and its type: what the recorder records by default."""
-
-TRANSPORT_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
-TRANSPORTS = {"udp": "UDPv4", "shm": "DEFAULT"}
-"""``fjm run --transport``: Fast DDS builtin transports (``shm`` is Fast DDS's own default,
-shared memory plus UDP; ``udp`` is UDP alone, on loopback here). Without the option a node keeps
-whatever the environment says (docs/hardware.md, section 6)."""
