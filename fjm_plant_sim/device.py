@@ -213,6 +213,10 @@ class WatchdogTrips:
             self._pending[2] = now - self._received
             self._pending = None
 
+    def message(self) -> str:
+        """The warning for the newest trip."""
+        return f"watchdog: no command for {self.log[-1][1] * 1e3:.1f} ms, 0 V applied ({self.count} times so far)"
+
     def summary(self) -> dict:
         """Count and, in ms, the largest ages at the 0 V decision and at its report."""
         zero = [e[1] for e in self.log]

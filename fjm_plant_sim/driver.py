@@ -217,9 +217,7 @@ class DriverNode(LifecycleNode):
             trips = core.trips.count
             core.actuate(time.monotonic())
             if core.trips.count != trips:
-                self.get_logger().warning(
-                    f"watchdog: no command for {core.trips.log[-1][1] * 1e3:.1f} ms, 0 V applied "
-                    f"({core.trips.count} times so far)", throttle_duration_sec=1.0)
+                self.get_logger().warning(core.trips.message(), throttle_duration_sec=1.0)
         except Exception as exc:
             self.fault(exc)
             return

@@ -249,8 +249,7 @@ class PlantSimNode(Node):
         age = now - received
         fresh = age <= self.config.command_timeout
         if self.trips.update(fresh, now, received, self.stamp_ns(self.k + 1)):
-            self.get_logger().warning(f"watchdog: no command for {age * 1e3:.1f} ms, 0 V applied "
-                                      f"({self.trips.count} times so far)", throttle_duration_sec=1.0)
+            self.get_logger().warning(self.trips.message(), throttle_duration_sec=1.0)
         if fresh:
             if cmd[0] != self.stamp_ns(self.k - 1):
                 self.stats["late"] += 1

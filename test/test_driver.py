@@ -94,6 +94,7 @@ def test_each_loss_of_the_command_stream_is_logged_once_with_its_ages():
         applied.append(core.actuate(t + 5e-5, report_stamp_ns=k + 1))
     assert applied == [0.0] + [2.0] * 4 + [0.0] * 4 + [2.0] * 3
     assert core.trips.count == 1 and core.stats["watchdog_zero"] == 5
+    assert core.trips.message() == "watchdog: no command for 3.2 ms, 0 V applied (1 times so far)"
     ((stamp, zero, reported),) = core.trips.log
     assert stamp == 6
     assert zero == pytest.approx(5e-3 + 5e-5 - (2e-3 - 2e-4))
