@@ -232,6 +232,17 @@ def defects(table: dict, kinds=None):
     return st.sampled_from(kinds).flatmap(lambda k: table[k].map(lambda d: (k, d)))
 
 
+def value_and_stamp_defects(out_of_range: float) -> dict:
+    """The defects a command and a shaped reference share: its one value, then its stamp."""
+    return {
+        "non-finite values": st.fixed_dictionaries({"value": NONFINITE}),
+        "values out of range": st.fixed_dictionaries({"value": beyond(out_of_range)}),
+        "stamp invalid": st.fixed_dictionaries({"stamp": STAMP_INVALID}),
+        "stamp in the future": st.fixed_dictionaries({"lead": LEAD_NS}),
+        "stamp going backwards": st.fixed_dictionaries({"back": BACK}),
+    }
+
+
 COMMAND_KINDS = ["command layout", "non-finite values", "values out of range", "stamp invalid",
                  "stamp in the future", "stamp going backwards"]
 COMMAND_DEFECTS = {
@@ -239,11 +250,7 @@ COMMAND_DEFECTS = {
                                                                max_size=3),
                                              "n_effort": st.integers(0, 3)}).filter(
         lambda d: d["names"] != ["hub"] or d["n_effort"] != 1),
-    "non-finite values": st.fixed_dictionaries({"value": NONFINITE}),
-    "values out of range": st.fixed_dictionaries({"value": beyond(1e6)}),
-    "stamp invalid": st.fixed_dictionaries({"stamp": STAMP_INVALID}),
-    "stamp in the future": st.fixed_dictionaries({"lead": LEAD_NS}),
-    "stamp going backwards": st.fixed_dictionaries({"back": BACK}),
+    **value_and_stamp_defects(1e6),
 }
 """Kind -> defect of a hub command (a controller's output or the mixer's)."""
 
@@ -260,11 +267,7 @@ SHAPED_DEFECTS = {
                                                                  max_size=3),
                                                "n_pos": st.integers(0, 3)}).filter(
         lambda d: d["names"] != ["hub"] or d["n_pos"] != 1),
-    "non-finite values": st.fixed_dictionaries({"value": NONFINITE}),
-    "values out of range": st.fixed_dictionaries({"value": beyond(1e3)}),
-    "stamp invalid": st.fixed_dictionaries({"stamp": STAMP_INVALID}),
-    "stamp in the future": st.fixed_dictionaries({"lead": LEAD_NS}),
-    "stamp going backwards": st.fixed_dictionaries({"back": BACK}),
+    **value_and_stamp_defects(1e3),
 }
 """Kind -> defect of a per-sample shaped reference."""
 
