@@ -7,7 +7,8 @@ PACKAGE = "fjm_control"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE, f"{PACKAGE}.nodes", "fjm_plant_sim"],
+    packages=[PACKAGE, *(f"{PACKAGE}.{layer}" for layer in ("core", "offline", "io", "ros", "nodes", "tools")),
+              "fjm_plant_sim", "fjm_plant_sim.nodes"],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -23,16 +24,16 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "fjm = fjm_control.cli:main",
-            "plant_sim = fjm_control.entry:plant_sim",
-            "fjm_driver = fjm_control.entry:fjm_driver",
-            "reference = fjm_control.entry:reference",
-            "zvdd_shaper = fjm_control.entry:zvdd_shaper",
-            "pd_flc = fjm_control.entry:pd_flc",
-            "nc_flc = fjm_control.entry:nc_flc",
-            "mixer = fjm_control.entry:mixer",
-            "recorder = fjm_control.entry:recorder",
-            "composed = fjm_control.entry:composed",
+            "fjm = fjm_control.tools.cli:main",
+            "plant_sim = fjm_control.ros.entry:plant_sim",
+            "fjm_driver = fjm_control.ros.entry:fjm_driver",
+            "reference = fjm_control.ros.entry:reference",
+            "zvdd_shaper = fjm_control.ros.entry:zvdd_shaper",
+            "pd_flc = fjm_control.ros.entry:pd_flc",
+            "nc_flc = fjm_control.ros.entry:nc_flc",
+            "mixer = fjm_control.ros.entry:mixer",
+            "recorder = fjm_control.ros.entry:recorder",
+            "composed = fjm_control.ros.entry:composed",
         ],
     },
 )

@@ -17,9 +17,9 @@ from collections import deque
 from importlib.metadata import entry_points
 from typing import Any, ClassVar
 
-from fjm_control.params import check, spec
+from fjm_control.core.params import check, spec
 
-from .model import PROFILES, HubLimit, Plant, Sensor, profile
+from fjm_plant_sim.model import PROFILES, HubLimit, Plant, Sensor, profile
 
 State = tuple[float, float, float, float]
 """(theta, alpha, theta_dot, alpha_dot): rad, rad, rad/s, rad/s."""
@@ -37,7 +37,7 @@ class NoConfig:
 class Device(abc.ABC):
     """One motor (volts) and two encoders; one instance per rig.
 
-    ``Config`` is a dataclass of :func:`fjm_control.params.spec` fields, declared
+    ``Config`` is a dataclass of :func:`fjm_control.core.params.spec` fields, declared
     by the driver as ROS parameters ``device.<field>``. ``output_limit`` is the
     range (V) the hardware itself can apply, None if unbounded (simulation only).
     ``simulated`` devices may run without a clamp or hub limit; real ones may not.

@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 from scipy.linalg import expm
 
-from fjm_control.params import check, spec
+from fjm_control.core.params import check, spec
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import yaml
 
-from fjm_control.bag import BagError, BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC, read_bag
-from fjm_control.closed_loop import simulate
-from fjm_control.evaluation import scheme_metrics
-from fjm_control.reference import StepSchedule
-from fjm_control.report import analyse, main as report_main, steps_of
-from fjm_control.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
+from fjm_control.io.bag import BagError, BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC, read_bag
+from fjm_control.offline.closed_loop import simulate
+from fjm_control.offline.evaluation import scheme_metrics
+from fjm_control.core.reference import StepSchedule
+from fjm_control.tools.report import analyse, main as report_main, steps_of
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
 
 T0_NS = 1_765_000_000_123_456_789
 """An epoch-like start stamp, so float seconds in the schedule carry real-time magnitudes."""

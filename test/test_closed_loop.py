@@ -3,9 +3,9 @@ import math
 import numpy as np
 import pytest
 
-from fjm_control.closed_loop import SCHEMES, ShaperConfig, simulate
-from fjm_control.controllers import NCFLC, PDFLC, NCFLCConfig
-from fjm_control.shapers import design
+from fjm_control.offline.closed_loop import SCHEMES, ShaperConfig, simulate
+from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig
+from fjm_control.core.shapers import design
 from fjm_plant_sim.model import Plant, profile
 
 NC = NCFLCConfig(alpha_range=0.3, alpha_rate_range=3.0, voltage_range=100.0)

@@ -3,8 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from fjm_control.controllers import NC_FLC_LITERAL, NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
-from fjm_control.rulebases import NC_FLC_TABLE, PD_FLC_RULES, pd_flc_rulebase
+from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
+from fjm_control.core.rulebases import NC_FLC_TABLE, PD_FLC_RULES, pd_flc_rulebase
 
 
 def dense_centroid(levels, terms, lo, hi, n=400001):

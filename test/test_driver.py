@@ -141,7 +141,7 @@ class Bench:
     def __init__(self, domain):
         from sensor_msgs.msg import JointState
 
-        from fjm_control.nodes.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, hub_message, stamp_ns
+        from fjm_control.ros.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, hub_message, stamp_ns
 
         self.probe = Probe(domain)
         self.samples = []

@@ -1,4 +1,4 @@
-"""fjm_control/entry.py: a signal at any moment of a node's start-up stops it."""
+"""fjm_control/ros/entry.py: a signal at any moment of a node's start-up stops it."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from rosgraph import BIN, env_for, new_domain
 SELF_INTERRUPTING = textwrap.dedent("""
     import os, signal
     os.kill(os.getpid(), signal.SIGINT)
-    from fjm_control.nodes.common import run_node
+    from fjm_control.ros.common import run_node
 
     def factory():
         raise SystemExit("the node was built after the signal")
@@ -27,7 +27,7 @@ SELF_INTERRUPTING = textwrap.dedent("""
 @pytest.mark.parametrize("wrapped", [True, False])
 def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path, wrapped):
     (tmp_path / "self_interrupting.py").write_text(SELF_INTERRUPTING)
-    code = ("import sys; from fjm_control.entry import _entry; sys.exit(_entry('self_interrupting:main')())"
+    code = ("import sys; from fjm_control.ros.entry import _entry; sys.exit(_entry('self_interrupting:main')())"
             if wrapped else "import sys, self_interrupting; sys.exit(self_interrupting.main())")
     p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     if wrapped:
@@ -39,7 +39,7 @@ def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path,
 def test_every_node_executable_goes_through_the_entry_module():
     for exe in ("plant_sim", "fjm_driver", "reference", "zvdd_shaper", "pd_flc", "nc_flc", "mixer", "recorder",
                 "composed"):
-        assert f"from fjm_control.entry import {exe}" in (BIN / exe).read_text(), exe
+        assert f"from fjm_control.ros.entry import {exe}" in (BIN / exe).read_text(), exe
 
 
 @pytest.mark.parametrize("delay", [0.1, 0.3, 0.6, 0.9, 1.2, 2.5])

@@ -134,7 +134,7 @@ class Recorder:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from fjm_control.nodes import common
+        from fjm_control.ros import common
 
         self.stamp_ns = common.stamp_ns
         deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
@@ -399,7 +399,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     The run names shared memory (``--transport shm``), the transport that leaves segments."""
     import re
 
-    from fjm_control.bag import read_bag
+    from fjm_control.io.bag import read_bag
 
     env = env_for(private_domain(), tmp_path)
     before = set(os.listdir("/dev/shm"))
@@ -455,9 +455,9 @@ def test_a_restarted_shaper_carries_on_from_the_current_reference(tmp_path, monk
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from fjm_control.nodes.common import schedule_message
+    from fjm_control.ros.common import schedule_message
     from fjm_control.nodes.zvdd_shaper import ShaperNode
-    from fjm_control.reference import StepSchedule
+    from fjm_control.core.reference import StepSchedule
 
     for k, v in env_for(private_domain(), tmp_path).items():
         monkeypatch.setenv(k, v)

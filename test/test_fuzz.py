@@ -25,11 +25,11 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
 
-from fjm_control.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
-from fjm_control.controllers import NCFLC, PDFLC, PDFLCConfig
-from fjm_control.params import specs
-from fjm_control.reference import StepSchedule
-from fjm_control.shapers import StreamingShaper
+from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.controllers import NCFLC, PDFLC, PDFLCConfig
+from fjm_control.core.params import specs
+from fjm_control.core.reference import StepSchedule
+from fjm_control.core.shapers import StreamingShaper
 
 
 
@@ -111,7 +111,7 @@ def ros():
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.nodes import common
+    from fjm_control.ros import common
 
     return JointState, Float64MultiArray, common
 
@@ -769,7 +769,7 @@ def node_classes():
     from fjm_control.nodes.pd_flc import PDFLCNode, PDFLCNodeConfig
     from fjm_control.nodes.reference import ReferenceConfig, ReferenceNode
     from fjm_control.nodes.zvdd_shaper import ShaperNode, ShaperNodeConfig
-    from fjm_plant_sim.plant_sim import PlantSimConfig, PlantSimNode
+    from fjm_plant_sim.nodes.plant_sim import PlantSimConfig, PlantSimNode
 
     return {
         "pd_flc": (PDFLCNode, [PDFLCNodeConfig, PDFLCConfig]),

@@ -1,4 +1,4 @@
-"""Unit tests for fjm_control.fuzzy and the paper's rule bases (fjm_control.rulebases).
+"""Unit tests for fjm_control.core.fuzzy and the paper's rule bases (fjm_control.core.rulebases).
 
 Every expected centroid below is a closed-form number from the geometry of the
 clipped sets (rectangles and triangles, or inclusion-exclusion
@@ -16,7 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fjm_control.fuzzy import (
+from fjm_control.core.fuzzy import (
     FuzzyVariable,
     Mamdani,
     Rule,
@@ -25,7 +25,7 @@ from fjm_control.fuzzy import (
     clipped_union_moments,
     triangle,
 )
-from fjm_control.rulebases import (
+from fjm_control.core.rulebases import (
     NC_FLC_TABLE,
     PD_FLC_RULES,
     nc_flc_rulebase,

@@ -1,4 +1,4 @@
-"""Oracle: fjm_control.fuzzy.Mamdani against scikit-fuzzy 0.5.0 on the same RuleBase data.
+"""Oracle: fjm_control.core.fuzzy.Mamdani against scikit-fuzzy 0.5.0 on the same RuleBase data.
 
 The skfuzzy system is built by :func:`to_skfuzzy` from the RuleBase itself:
 universes ``np.linspace(lo, hi, N)`` with N = 20001, terms
@@ -85,9 +85,9 @@ from skfuzzy import control as ctrl
 from skfuzzy.control.controlsystem import RuleOrderGenerator
 from skfuzzy.control.exceptions import EmptyMembershipError
 
-from fjm_control.bench import skfuzzy_simulation
-from fjm_control.fuzzy import Mamdani, RuleBase
-from fjm_control.rulebases import nc_flc_rulebase, pd_flc_rulebase
+from fjm_control.tools.bench import skfuzzy_simulation
+from fjm_control.core.fuzzy import Mamdani, RuleBase
+from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 
 pytestmark = pytest.mark.filterwarnings(
     "ignore:Passing more than 2 positional arguments to np.maximum:DeprecationWarning")

@@ -1,4 +1,4 @@
-"""Numeric tests for fjm_control.identify: mode identification, model mode, shaper ranking,
+"""Numeric tests for fjm_control.offline.identify: mode identification, model mode, shaper ranking,
 parameter file."""
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import yaml
 
-from fjm_control import identify as I
-from fjm_control.closed_loop import ShaperConfig, simulate
-from fjm_control.params import specs
-from fjm_control.reference import StepSchedule
-from fjm_control.shapers import SHAPERS
+from fjm_control.offline import identify as I
+from fjm_control.offline.closed_loop import ShaperConfig, simulate
+from fjm_control.core.params import specs
+from fjm_control.core.reference import StepSchedule
+from fjm_control.core.shapers import SHAPERS
 from fjm_plant_sim.model import profile
 
 ENCODER_Q = 2.0 * math.pi / 4096
@@ -148,7 +148,7 @@ def test_model_mode_refuses_unbounded_or_unheld_loops() -> None:
     no_limit = dataclasses.replace(profile("srv02"), voltage_limit=None)
     with pytest.raises(ValueError, match="no voltage limit"):
         I.model_mode(no_limit)
-    from fjm_control.calibrated import NC_FLC_CALIBRATED
+    from fjm_control.offline.calibrated import NC_FLC_CALIBRATED
     with pytest.raises(ValueError, match="does not hold the hub"):
         I.model_mode("srv02", "pd_flc_flc", nc=NC_FLC_CALIBRATED)
     with pytest.raises(ValueError, match="unknown scheme"):

@@ -8,7 +8,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from fjm_control.bag import read_bag
+from fjm_control.io.bag import read_bag
 
 from rosgraph import BIN, env_for, new_domain
 
@@ -62,7 +62,7 @@ def test_identify_refuses_what_it_cannot_use(tmp_path):
     assert p.returncode == 2 and "no bag at" in p.stderr
     (tmp_path / "x.yaml").write_text("keep me\n")
     from test_bag import write_run
-    from fjm_control.closed_loop import simulate
+    from fjm_control.offline.closed_loop import simulate
 
     write_run(tmp_path / "short", simulate("pd_flc", duration=0.3))
     p = _fjm(env, "identify", str(tmp_path / "short"), "--write-params", str(tmp_path / "x.yaml"))

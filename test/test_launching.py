@@ -3,9 +3,9 @@ import py_compile
 
 import pytest
 
-from fjm_control.closed_loop import SCHEMES
-from fjm_control.launching import overrides
-from fjm_control.run import REALTIME_LEAD_S, node_args
+from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.tools.launching import overrides
+from fjm_control.tools.run import REALTIME_LEAD_S, node_args
 
 LAUNCH = pathlib.Path(__file__).resolve().parents[1] / "launch"
 

@@ -1,4 +1,4 @@
-"""Tests for fjm_control.metrics.
+"""Tests for fjm_control.offline.metrics.
 
 python-control (0.10.2) is used only as an oracle and to simulate reference
 responses.  Facts relied on, from python-control 0.10.2
@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 from scipy import integrate, signal
 
-from fjm_control.metrics import (
+from fjm_control.offline.metrics import (
     DB_FLOOR,
     Mode,
     StepInfo,

@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from fjm_control.mixer import Mixer
+from fjm_control.core.mixer import Mixer
 
 
 def test_sums_when_every_live_input_answered_the_sample():

@@ -11,10 +11,10 @@ import time
 import numpy as np
 import pytest
 
-from fjm_control.bag import read_bag
-from fjm_control.report import analyse, model_modes
-from fjm_control.reproduce import run_all
-from fjm_control.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, VOLTAGE_CMD
+from fjm_control.io.bag import read_bag
+from fjm_control.tools.report import analyse, model_modes
+from fjm_control.tools.reproduce import run_all
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, VOLTAGE_CMD
 
 from rosgraph import BIN, Probe, env_for, new_domain
 
@@ -57,7 +57,7 @@ def test_recorder_stores_exactly_what_was_published(tmp_path, storage):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.nodes.common import LATCHED_QOS, PUBLISH_QOS, hub_message, set_stamp_ns
+    from fjm_control.ros.common import LATCHED_QOS, PUBLISH_QOS, hub_message, set_stamp_ns
 
     probe = Probe(domain)
     rng = np.random.default_rng(7)

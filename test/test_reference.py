@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from fjm_control.reference import StepSchedule
+from fjm_control.core.reference import StepSchedule
 
 
 def test_piecewise_constant_with_initial_value():

@@ -4,8 +4,8 @@ import sys
 
 import pytest
 
-from fjm_control import paper
-from fjm_control.reproduce import run_all, table
+from fjm_control.core import paper
+from fjm_control.tools.reproduce import run_all, table
 
 KEYS = {"rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_deflection_deg", "modes"}
 
@@ -16,7 +16,7 @@ def calibrated():
 
 
 def test_json_schema_from_the_cli():
-    out = subprocess.run([sys.executable, "-m", "fjm_control.cli", "reproduce", "--json"],
+    out = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "reproduce", "--json"],
                          capture_output=True, text=True, check=True).stdout
     doc = json.loads(out)
     assert set(doc) == {"schemes", "nc_flc_config"}
@@ -29,11 +29,11 @@ def test_json_schema_from_the_cli():
 
 
 def test_literal_switch_and_bad_choice():
-    out = subprocess.run([sys.executable, "-m", "fjm_control.cli", "reproduce", "--json",
+    out = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "reproduce", "--json",
                           "--nc-flc", "literal", "--duration", "2"],
                          capture_output=True, text=True, check=True).stdout
     assert json.loads(out)["nc_flc_config"] == "literal"
-    bad = subprocess.run([sys.executable, "-m", "fjm_control.cli", "reproduce", "--nc-flc", "nope"],
+    bad = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "reproduce", "--nc-flc", "nope"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "nope" in bad.stderr
 
@@ -82,7 +82,7 @@ def test_table_lists_every_scheme_and_the_paper_numbers(calibrated):
 
 
 def test_figures_are_written(tmp_path, calibrated):
-    from fjm_control.reproduce import write_figures
+    from fjm_control.tools.reproduce import write_figures
 
     runs, _ = calibrated
     paths = write_figures(runs, tmp_path)

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from rosgraph import BIN, Probe, env_for, processes
 
-from fjm_control import run as fjm_run
-from fjm_control.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
-from fjm_control.closed_loop import SCHEMES, simulate
-from fjm_control.evaluation import scheme_metrics
+from fjm_control.tools import run as fjm_run
+from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.offline.evaluation import scheme_metrics
 
 
 def offline(scheme, delay, duration=5.0):
@@ -87,7 +87,7 @@ def _stamp(ns):
 def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
     from sensor_msgs.msg import JointState
 
-    from fjm_control.nodes.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, hub_message, stamp_ns
+    from fjm_control.ros.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, hub_message, stamp_ns
 
     env = env_for(domain, tmp_path)
     probe = Probe(domain)
@@ -126,10 +126,10 @@ def _pd_flc_probe(probe, outputs):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.nodes.common import (
+    from fjm_control.ros.common import (
         CMD_PREFIX, JOINT_STATES, LATCHED_QOS, LOOP_QOS, REFERENCE, schedule_message, stamp_ns,
     )
-    from fjm_control.reference import StepSchedule
+    from fjm_control.core.reference import StepSchedule
 
     ref_pub = probe.node.create_publisher(Float64MultiArray, REFERENCE, LATCHED_QOS)
     ref_pub.publish(schedule_message(StepSchedule((0.0,), (0.2,))))

@@ -1,4 +1,4 @@
-"""Numeric tests for fjm_control.shapers and fjm_control.shaper_figures."""
+"""Numeric tests for fjm_control.core.shapers and fjm_control.io.shaper_figures."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from fjm_control import shapers as S
-from fjm_control.shapers import SHAPERS, StreamingShaper, design, residual_vibration
+from fjm_control.core import shapers as S
+from fjm_control.core.shapers import SHAPERS, StreamingShaper, design, residual_vibration
 
 ZV_FAMILY = ("zv", "zvd", "zvdd", "zvddd")
 
@@ -505,7 +505,7 @@ def test_from_design_matches_constructor_and_is_cheap() -> None:
 
 
 def test_write_robustness_figure(tmp_path: Path) -> None:
-    from fjm_control.shaper_figures import write_robustness_figure
+    from fjm_control.io.shaper_figures import write_robustness_figure
 
     out = write_robustness_figure(tmp_path / "robust.png", 12.0, 0.05)
     data = out.read_bytes()

@@ -18,11 +18,11 @@ from typing import Any
 
 import rclpy
 
-from .. import entry
-from .common import spin_nodes
+from fjm_control.ros import entry
+from fjm_control.ros.common import spin_nodes
 
 CLASSES = {
-    "plant_sim": "fjm_plant_sim.plant_sim:PlantSimNode",
+    "plant_sim": "fjm_plant_sim.nodes.plant_sim:PlantSimNode",
     "reference": "fjm_control.nodes.reference:ReferenceNode",
     "zvdd_shaper": "fjm_control.nodes.zvdd_shaper:ShaperNode",
     "pd_flc": "fjm_control.nodes.pd_flc:PDFLCNode",
@@ -38,7 +38,7 @@ def node_class(name: str) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ..run import NODES
+    from fjm_control.tools.run import NODES
 
     args = list(sys.argv if argv is None else argv)
     ros_args = args[args.index("--ros-args"):] if "--ros-args" in args else []

@@ -2,13 +2,13 @@
 
 Subscribes ``/fjm/cmd/<input>`` for each name in ``inputs`` and publishes, per
 plant sample, the clamped sum on ``/fjm/voltage_cmd`` stamped like that sample
-(see :class:`fjm_control.mixer.Mixer`: inputs aligned by stamp, a stale input
+(see :class:`fjm_control.core.mixer.Mixer`: inputs aligned by stamp, a stale input
 dropped after ``input_timeout``, nothing non-finite ever published). Stale inputs are
 released when the next command of a live input arrives, so no timer runs: when every
 input is silent there is nothing to publish. A command is refused and counted (per input
 and kind) when its layout is wrong, its voltage non-finite or beyond
-:data:`~fjm_control.nodes.common.MAX_ABS_VOLTAGE`, its stamp invalid, more than
-:data:`~fjm_control.nodes.common.MAX_STAMP_LEAD_NS` ahead of the node's clock, or older
+:data:`~fjm_control.ros.common.MAX_ABS_VOLTAGE`, its stamp invalid, more than
+:data:`~fjm_control.ros.common.MAX_STAMP_LEAD_NS` ahead of the node's clock, or older
 than the same input's previous command.
 """
 
@@ -22,9 +22,9 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ..mixer import POLICIES, Mixer
-from ..params import check, spec
-from .common import (
+from fjm_control.core.mixer import POLICIES, Mixer
+from fjm_control.core.params import check, spec
+from fjm_control.ros.common import (
     CMD_PREFIX, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_lead, declare_config, read_command,
     read_stamp, run_node, set_stamp_ns,
 )

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..calibrated import NC_FLC_CALIBRATED
-from ..controllers import NCFLC
-from ..params import check, spec, specs
-from .common import CMD_PREFIX, SampleDriven, declare_config, live_retune, run_node
+from fjm_control.offline.calibrated import NC_FLC_CALIBRATED
+from fjm_control.core.controllers import NCFLC
+from fjm_control.core.params import check, spec, specs
+from fjm_control.ros.common import CMD_PREFIX, SampleDriven, declare_config, live_retune, run_node
 
 
 @dataclasses.dataclass(frozen=True)

@@ -18,9 +18,9 @@ import dataclasses
 
 from sensor_msgs.msg import JointState
 
-from ..controllers import PDFLC, PDFLCConfig
-from ..params import check, spec, specs
-from .common import (
+from fjm_control.core.controllers import PDFLC, PDFLCConfig
+from fjm_control.core.params import check, spec, specs
+from fjm_control.ros.common import (
     CMD_PREFIX, LOOP_QOS, REFERENCE_SHAPED, BadMessage, SampleDriven, check_lead, declare_config,
     live_retune, read_reference, read_stamp, run_node,
 )

@@ -21,10 +21,10 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..bag import DISTROS, STORAGES, BagError, BagWriter, QosSpec
-from ..params import check, spec
-from ..topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
-from .common import LATCHED_QOS, declare_config, run_node
+from fjm_control.io.bag import DISTROS, STORAGES, BagError, BagWriter, QosSpec
+from fjm_control.core.params import check, spec
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
+from fjm_control.ros.common import LATCHED_QOS, declare_config, run_node
 
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

@@ -21,9 +21,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..params import check, spec
-from ..reference import StepSchedule
-from .common import (
+from fjm_control.core.params import check, spec
+from fjm_control.core.reference import StepSchedule
+from fjm_control.ros.common import (
     JOINT_STATES, LATCHED_QOS, LOOP_QOS, REFERENCE, BadInputCounter, BadMessage, check_lead, declare_config,
     read_joint_state, read_stamp, run_node, schedule_message,
 )

@@ -17,10 +17,10 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ..calibrated import SHAPER_CALIBRATED
-from ..params import check, spec
-from ..shapers import SHAPERS, StreamingShaper, design
-from .common import REFERENCE_SHAPED, SampleDriven, declare_config, live_retune, run_node
+from fjm_control.offline.calibrated import SHAPER_CALIBRATED
+from fjm_control.core.params import check, spec
+from fjm_control.core.shapers import SHAPERS, StreamingShaper, design
+from fjm_control.ros.common import REFERENCE_SHAPED, SampleDriven, declare_config, live_retune, run_node
 
 
 @dataclasses.dataclass(frozen=True)

@@ -2,8 +2,8 @@
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from fjm_control.nodes.common import JOINT_STATES
-from fjm_plant_sim.driver import DriverNode
+from fjm_control.ros.common import JOINT_STATES
+from fjm_plant_sim.nodes.driver import DriverNode
 
 ARGS = ["-p", "device.profile:=srv02"]
 FAILS = {"topics and QoS"}

@@ -1,6 +1,6 @@
 """Broken: declares rate_hz 1000 but samples at 500 Hz."""
 
-from fjm_plant_sim.driver import DriverNode
+from fjm_plant_sim.nodes.driver import DriverNode
 
 ARGS = ["-p", "device.profile:=srv02"]
 FAILS = {"rate"}

@@ -21,8 +21,8 @@ import sys
 
 import numpy as np
 
-from .bag import BagError, BagRun, read_bag
-from .evaluation import deflection_psd, scheme_metrics
+from fjm_control.io.bag import BagError, BagRun, read_bag
+from fjm_control.offline.evaluation import deflection_psd, scheme_metrics
 
 MIN_WINDOW_SAMPLES = 50
 """A step followed by fewer samples than this is reported without metrics."""
@@ -66,7 +66,7 @@ def steps_of(run: BagRun) -> list[Step]:
 
 def model_modes(dt: float) -> list[float]:
     """Deflection modes (Hz) of the offline PD-FLC run on the paper profile."""
-    from .closed_loop import simulate
+    from fjm_control.offline.closed_loop import simulate
 
     r = simulate("pd_flc", dt=dt)
     m = scheme_metrics(r.t, r.theta, r.alpha)

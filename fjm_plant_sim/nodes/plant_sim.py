@@ -38,16 +38,16 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fjm_control.nodes.common import (
+from fjm_control.ros.common import (
     JOINT_NAMES, JOINT_STATES, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage,
     check_answer_stamp,
     declare_config, read_command, read_stamp, run_node, set_stamp_ns,
 )
-from fjm_control.params import check, spec, specs
+from fjm_control.core.params import check, spec, specs
 
-from .clock import SampleClock
-from .device import WatchdogTrips
-from .model import PROFILES, HubLimit, Plant, Sensor, profile
+from fjm_plant_sim.clock import SampleClock
+from fjm_plant_sim.device import WatchdogTrips
+from fjm_plant_sim.model import PROFILES, HubLimit, Plant, Sensor, profile
 
 RESET = "/fjm/reset"
 

@@ -1,10 +1,10 @@
 """Benchmark: the Mamdani engine against scikit-fuzzy, and the offline closed loop.
 
-Run as ``python -m fjm_control.bench [--quick] [--json]``.
+Run as ``python -m fjm_control.tools.bench [--quick] [--json]``.
 
 (a) Microseconds per evaluation of the PD-FLC (Table II, normalised universes)
 and the nc-FLC (Table III on +-1.2 rad, +-0.015 rad/s, +-447 V) with
-:class:`fjm_control.fuzzy.Mamdani`, and of skfuzzy's
+:class:`fjm_control.core.fuzzy.Mamdani`, and of skfuzzy's
 ``ControlSystemSimulation.compute()`` (stock: default options, universes
 ``np.linspace(lo, hi, n)`` for n = 201, 2001, 20001) on the same rule bases
 and the same inputs; the speed ratio and the largest output difference per
@@ -60,9 +60,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .closed_loop import SCHEMES, simulate
-from .fuzzy import Mamdani, RuleBase
-from .rulebases import nc_flc_rulebase, pd_flc_rulebase
+from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core.fuzzy import Mamdani, RuleBase
+from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 
 SIZES = (201, 2001, 20001)
 NC_RANGES = (1.2, 0.015, 447.0)
@@ -269,7 +269,7 @@ def _live(duration: float, plant_params: dict | None = None, **kw) -> dict:
     import pathlib
     import tempfile
 
-    from .run import run as run_graph
+    from fjm_control.tools.run import run as run_graph
 
     with tempfile.TemporaryDirectory(prefix="fjm_bench_") as tmp:
         if plant_params:
@@ -311,7 +311,7 @@ def graph_table(rows: dict[str, dict], label: str) -> list[str]:
 def report(res: dict) -> str:
     """Human-readable tables of a :func:`run` result."""
     fz = res["fuzzy"]
-    lines = ["Fuzzy inference: fjm_control.fuzzy.Mamdani vs skfuzzy ControlSystemSimulation.compute()",
+    lines = ["Fuzzy inference: fjm_control.core.fuzzy.Mamdani vs skfuzzy ControlSystemSimulation.compute()",
              f"  ours: PD-FLC {fz['us_per_eval']['pd_flc']:.1f} us/eval, "
              f"nc-FLC {fz['us_per_eval']['nc_flc']:.1f} us/eval (median, {res['settings']['ours_inputs']} inputs"
              f" x {res['settings']['ours_repeats']} blocks)",
@@ -386,7 +386,7 @@ def machine() -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fjm_control.bench", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m fjm_control.tools.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="shortened runs for CI (about 2 min); no pass/fail on timing")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--no-graph", action="store_true", help="skip the live ROS graph parts")

@@ -21,11 +21,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from .. import entry, realtime
-from ..params import Spec, check_value, specs
-from ..reference import StepSchedule
+from fjm_control.ros import entry, realtime
+from fjm_control.core.params import Spec, check_value, specs
+from fjm_control.core.reference import StepSchedule
 
-from ..topics import CMD_PREFIX, JOINT_NAMES, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD  # noqa: F401
+from fjm_control.core.topics import CMD_PREFIX, JOINT_NAMES, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD  # noqa: F401
 
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,

@@ -12,9 +12,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from .fuzzy import Mamdani
-from .params import check, replace, spec
-from .rulebases import nc_flc_rulebase, pd_flc_rulebase
+from fjm_control.core.fuzzy import Mamdani
+from fjm_control.core.params import check, replace, spec
+from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 
 RATE_MODES = ("difference", "measured")
 

@@ -22,7 +22,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import metrics
+from fjm_control.offline import metrics
 
 SETTLING_BAND = 0.05
 PSD_WINDOW = "boxcar"

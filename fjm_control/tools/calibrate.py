@@ -55,10 +55,10 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
-from . import paper
-from .closed_loop import ShaperConfig, simulate
-from .controllers import NCFLCConfig
-from .evaluation import scheme_metrics
+from fjm_control.core import paper
+from fjm_control.offline.closed_loop import ShaperConfig, simulate
+from fjm_control.core.controllers import NCFLCConfig
+from fjm_control.offline.evaluation import scheme_metrics
 
 FAMILIES: tuple[tuple[float, str], ...] = ((1.0, "measured"), (1.0, "difference"),
                                            (-1.0, "measured"), (-1.0, "difference"))

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import math
 
-from .closed_loop import ShaperConfig
-from .controllers import NCFLCConfig
+from fjm_control.offline.closed_loop import ShaperConfig
+from fjm_control.core.controllers import NCFLCConfig
 
 NC_FLC_CALIBRATED = NCFLCConfig(
     alpha_range=0.09753687655846334,

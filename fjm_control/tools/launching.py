@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 
-from .run import NODES, REALTIME_LEAD_S, SAMPLE_READERS
+from fjm_control.tools.run import NODES, REALTIME_LEAD_S, SAMPLE_READERS
 
 PACKAGE = "fjm_control"
 

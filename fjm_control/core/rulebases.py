@@ -7,7 +7,7 @@ Elastic Joint Manipulator: Vibration Suppression and Time Response Analysis"
 
 from __future__ import annotations
 
-from .fuzzy import FuzzyVariable, Rule, RuleBase, Trapezoid, triangle
+from fjm_control.core.fuzzy import FuzzyVariable, Rule, RuleBase, Trapezoid, triangle
 
 PD_TERMS = ("NM", "NS", "ZE", "PS", "PM")
 """Five primary sets of e, de/dt and u (Section IV-A)."""

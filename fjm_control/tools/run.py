@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .closed_loop import SCHEMES
-from .realtime import ENV as REALTIME_ENV, GC_ENV
+from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
 NODES = {
     "pd_flc": ("plant_sim", "reference", "pd_flc", "mixer"),
@@ -38,7 +38,7 @@ NODES = {
 """Processes of each scheme (one entry point each)."""
 
 MODULES = {
-    "plant_sim": "fjm_plant_sim.plant_sim",
+    "plant_sim": "fjm_plant_sim.nodes.plant_sim",
     "reference": "fjm_control.nodes.reference",
     "zvdd_shaper": "fjm_control.nodes.zvdd_shaper",
     "pd_flc": "fjm_control.nodes.pd_flc",
@@ -50,7 +50,7 @@ MODULES = {
 IDLE_READER = """
 import rclpy, signal
 from sensor_msgs.msg import JointState
-from fjm_control.nodes.common import JOINT_STATES, LOOP_QOS, make_executor
+from fjm_control.ros.common import JOINT_STATES, LOOP_QOS, make_executor
 rclpy.init()
 node = rclpy.create_node("idle_reader")
 node.create_subscription(JointState, JOINT_STATES, lambda m: None, LOOP_QOS)
@@ -80,7 +80,7 @@ start on two cores) matches within 3 s: the step waits until the whole graph is 
 
 def config_file(scheme: str) -> pathlib.Path:
     """The scheme's parameter file: the source tree's ``config/`` or the installed share dir."""
-    here = pathlib.Path(__file__).resolve().parents[1] / "config" / f"{scheme}.yaml"
+    here = pathlib.Path(__file__).resolve().parents[2] / "config" / f"{scheme}.yaml"
     if here.exists():
         return here
     shares = [pathlib.Path(sys.prefix) / "share" / "fjm_control"]
@@ -193,7 +193,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from .nodes.common import JOINT_STATES, LATCHED_QOS, REFERENCE, make_executor, read_schedule, stamp_ns
+    from fjm_control.ros.common import JOINT_STATES, LATCHED_QOS, REFERENCE, make_executor, read_schedule, stamp_ns
 
     rclpy.init(args=["fjm_run"])
     node = rclpy.create_node("fjm_run_recorder")
@@ -282,7 +282,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     ``idle_readers`` adds that many processes that only subscribe to the joint states;
     ``extra_params`` are parameter files applied over the scheme's (later ones win);
     ``realtime`` asks for SCHED_FIFO and locked memory in every node (:data:`RT_PRIORITY`),
-    ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/realtime.py``);
+    ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/ros/realtime.py``);
     ``pin`` (with ``realtime``) puts the plant alone on the last CPU and every other node on the
     rest; ``plant="external"`` starts no plant: the controllers run against whatever already publishes
     the joint states (``fjm_driver`` on a rig, a third-party driver); ``transport``: see
@@ -418,8 +418,8 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
 
 def bag_summary(bag: pathlib.Path, published: int | None) -> dict:
     """Messages per topic in the closed bag, and the JointStates it holds against the plant's count."""
-    from .bag import read_bag
-    from .topics import JOINT_STATES
+    from fjm_control.io.bag import read_bag
+    from fjm_control.core.topics import JOINT_STATES
 
     b = read_bag(bag)
     recorded = b.topics.get(JOINT_STATES, ("", 0))[1]
@@ -448,8 +448,8 @@ def _step_time_ns(rec: Recording) -> int | None:
 
 
 def _metrics(scheme: str, t: np.ndarray, x: np.ndarray, dt: float) -> dict:
-    from .closed_loop import simulate
-    from .evaluation import scheme_metrics
+    from fjm_control.offline.closed_loop import simulate
+    from fjm_control.offline.evaluation import scheme_metrics
 
     ref_freqs = None
     if scheme != "pd_flc":

@@ -18,10 +18,10 @@ import numpy as np
 
 from fjm_plant_sim.model import Plant, Profile, Sensor, profile
 
-from .controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
-from .params import check, spec
-from .reference import StepSchedule
-from .shapers import SHAPERS, StreamingShaper
+from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
+from fjm_control.core.params import check, spec
+from fjm_control.core.reference import StepSchedule
+from fjm_control.core.shapers import SHAPERS, StreamingShaper
 
 SCHEMES = ("pd_flc", "pd_flc_flc", "pd_flc_is")
 """Section V: PD-FLC alone, with the non-collocated FLC summed, with a ZVDD-shaped reference."""
@@ -31,7 +31,7 @@ SCHEMES = ("pd_flc", "pd_flc_flc", "pd_flc_is")
 class ShaperConfig:
     """Input shaper of PD-FLC-IS. ``wn``/``zeta`` None = the plant's open-loop deflection mode."""
 
-    name: str = spec("zvdd", choices=tuple(SHAPERS), doc="shaper in fjm_control.shapers.SHAPERS")
+    name: str = spec("zvdd", choices=tuple(SHAPERS), doc="shaper in fjm_control.core.shapers.SHAPERS")
     wn: float | None = spec(None, 1e-3, 1e4, unit="rad/s", nullable=True, doc="design natural frequency")
     zeta: float | None = spec(None, 0.0, 0.99, unit="1", nullable=True, doc="design damping ratio")
 

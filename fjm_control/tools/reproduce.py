@@ -10,11 +10,11 @@ import sys
 
 from fjm_plant_sim.model import profile
 
-from . import paper
-from .calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
-from .closed_loop import SCHEMES, Run, ShaperConfig, simulate
-from .controllers import NC_FLC_LITERAL, NCFLCConfig
-from .evaluation import deflection_psd, scheme_metrics
+from fjm_control.core import paper
+from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.offline.closed_loop import SCHEMES, Run, ShaperConfig, simulate
+from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLCConfig
+from fjm_control.offline.evaluation import deflection_psd, scheme_metrics
 
 LABELS = {"pd_flc": "PD-FLC", "pd_flc_flc": "PD-FLC-FLC", "pd_flc_is": "PD-FLC-IS"}
 
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if a.out is not None:
         paths = write_figures(runs, a.out)
-        from .shaper_figures import write_robustness_figure
+        from fjm_control.io.shaper_figures import write_robustness_figure
 
         _, wn, zeta = SHAPER_CALIBRATED.resolve(profile("paper"))
         paths.append(write_robustness_figure(a.out / "shaper_robustness.png", wn, zeta))

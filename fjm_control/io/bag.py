@@ -20,8 +20,8 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .reference import StepSchedule
-from .topics import (
+from fjm_control.core.reference import StepSchedule
+from fjm_control.core.topics import (
     CMD_PREFIX, JOINT_NAMES, JOINT_STATE_TYPE, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, SCHEDULE_TYPE,
     TOPIC_TYPES, VOLTAGE_CMD,
 )

@@ -429,7 +429,7 @@ def _compile_cells(pieces: list, grid: list, terms: list, no_fire: float) -> lis
             body.append(f"    return mom / area if area > 0.0 else {_r(no_fire)}")
             src.append("\n".join(body))
     ns: dict = {}
-    exec(compile("\n\n".join(src), "<fjm_control.fuzzy cells>", "exec"), ns)
+    exec(compile("\n\n".join(src), "<fjm_control.core.fuzzy cells>", "exec"), ns)
     cells = [[None] * len(p1) for _ in p0]
     for i0, i1, fn in names:
         cells[i0][i1] = ns[fn]

@@ -6,14 +6,14 @@ import importlib
 import sys
 
 COMMANDS = {
-    "run": ("fjm_control.run", "run a control scheme as separate ROS nodes on the simulated plant"),
-    "reproduce": ("fjm_control.reproduce", "run the paper's three schemes offline; Table IV and figures"),
-    "calibrate": ("fjm_control.calibrate", "re-run the search for the paper's unstated details"),
-    "alternatives": ("fjm_control.alternatives", "print the numbers behind each documented ambiguity"),
-    "bench": ("fjm_control.bench", "speed of the fuzzy engine and of the offline loop"),
-    "check-driver": ("fjm_control.check_driver", "check the joint-state publisher against docs/hardware.md"),
-    "report": ("fjm_control.report", "metrics and figures of a recorded rosbag2 run, one row per step"),
-    "identify": ("fjm_control.identify_cli", "estimate the deflection mode from a bag; rank and write shapers"),
+    "run": ("fjm_control.tools.run", "run a control scheme as separate ROS nodes on the simulated plant"),
+    "reproduce": ("fjm_control.tools.reproduce", "run the paper's three schemes offline; Table IV and figures"),
+    "calibrate": ("fjm_control.tools.calibrate", "re-run the search for the paper's unstated details"),
+    "alternatives": ("fjm_control.tools.alternatives", "print the numbers behind each documented ambiguity"),
+    "bench": ("fjm_control.tools.bench", "speed of the fuzzy engine and of the offline loop"),
+    "check-driver": ("fjm_control.tools.check_driver", "check the joint-state publisher against docs/hardware.md"),
+    "report": ("fjm_control.tools.report", "metrics and figures of a recorded rosbag2 run, one row per step"),
+    "identify": ("fjm_control.tools.identify", "estimate the deflection mode from a bag; rank and write shapers"),
 }
 
 

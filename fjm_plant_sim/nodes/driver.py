@@ -29,14 +29,14 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fjm_control.nodes.common import (
+from fjm_control.ros.common import (
     JOINT_NAMES, JOINT_STATES, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage,
     declare_config, read_command, run_node, set_stamp_ns,
 )
-from fjm_control.params import check, spec
+from fjm_control.core.params import check, spec
 
-from .device import DEVICES, Device, DeviceError, DriverCore, Guard, State, device_classes
-from .plant_sim import RESET
+from fjm_plant_sim.device import DEVICES, Device, DeviceError, DriverCore, Guard, State, device_classes
+from fjm_plant_sim.nodes.plant_sim import RESET
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE

@@ -15,11 +15,11 @@ import numpy as np
 
 from fjm_plant_sim.model import PlantParams, profile
 
-from . import metrics
-from .calibrated import NC_FLC_ALTERNATIVES, NC_FLC_CALIBRATED, SHAPER_CALIBRATED
-from .closed_loop import SCHEMES, ShaperConfig, simulate
-from .controllers import NC_FLC_LITERAL, PDFLCConfig
-from .evaluation import PSD_WINDOW, SETTLING_BAND, modes_of, scheme_metrics
+from fjm_control.offline import metrics
+from fjm_control.offline.calibrated import NC_FLC_ALTERNATIVES, NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.offline.closed_loop import SCHEMES, ShaperConfig, simulate
+from fjm_control.core.controllers import NC_FLC_LITERAL, PDFLCConfig
+from fjm_control.offline.evaluation import PSD_WINDOW, SETTLING_BAND, modes_of, scheme_metrics
 
 HEAD = "| variant | rise (s) | settling 5 % (s) | settling 2 % (s) | overshoot (%) | max abs alpha (deg) | modes (Hz @ dB) |"
 RULE = "|---|---|---|---|---|---|---|"

@@ -4,7 +4,7 @@ Reads the bag (any rosbag2 bag of the graph), takes the free oscillation of
 the deflection after a step (default: the last step; ``--step N``), estimates
 its natural frequency and damping ratio with uncertainty (PSD peak, least
 squares on the damped oscillation, logarithmic decrement:
-``fjm_control/identify.py``), compares them with what the model predicts for
+``fjm_control/offline/identify.py``), compares them with what the model predicts for
 the recorded scheme (``--profile``, ``none`` for a plant with no model), ranks
 every shaper of the registry by predicted residual vibration over the
 uncertainty band against its added delay, and with ``--write-params FILE``
@@ -21,9 +21,9 @@ import sys
 
 import numpy as np
 
-from . import identify
-from .bag import BagError, BagRun, read_bag
-from .shapers import SHAPERS
+from fjm_control.offline import identify
+from fjm_control.io.bag import BagError, BagRun, read_bag
+from fjm_control.core.shapers import SHAPERS
 
 PROFILE_CHOICES = ("paper", "srv02", "none")
 

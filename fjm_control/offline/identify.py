@@ -7,7 +7,7 @@ arrays (t in s, alpha and theta in rad, reference in rad) and gets
   oscillation of alpha after a step, from a PSD peak, a logarithmic decrement and a
   least-squares damped-sinusoid fit, with uncertainty;
 * :func:`model_mode`: the value computed from the model for the same closed loop;
-* :func:`rank_shapers`: every shaper in :data:`~fjm_control.shapers.SHAPERS` ranked by
+* :func:`rank_shapers`: every shaper in :data:`~fjm_control.core.shapers.SHAPERS` ranked by
   predicted residual vibration over an uncertainty band against added delay (in the
   spirit of Klipper's ``calibrate_shaper``, which has no ZVDD);
 * :func:`shaper_params_yaml` / :func:`write_params`: a ROS 2 parameter file for
@@ -38,9 +38,9 @@ from scipy.optimize import least_squares
 
 from fjm_plant_sim.model import Plant, Profile, profile
 
-from .closed_loop import SCHEMES, ShaperConfig, simulate
-from .controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
-from .shapers import DEFAULT_VTOL, SHAPERS, design, duration, residual_vibration
+from fjm_control.offline.closed_loop import SCHEMES, ShaperConfig, simulate
+from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
+from fjm_control.core.shapers import DEFAULT_VTOL, SHAPERS, design, duration, residual_vibration
 
 __all__ = [
     "MethodValue",

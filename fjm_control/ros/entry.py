@@ -7,7 +7,7 @@ Python only prints "Exception ignored" and carries on: the signal was lost and
 the node then ran until a second one (1 of 38 SIGINTs sent 1.0-1.4 s after the
 start of ``zvdd_shaper``). Each entry point here first installs a handler that
 only records SIGINT and SIGTERM, then imports the node module;
-:func:`fjm_control.nodes.common.run_node` stops at once if one was recorded.
+:func:`fjm_control.ros.common.run_node` stops at once if one was recorded.
 This module imports nothing but the standard library.
 """
 
@@ -37,8 +37,8 @@ def _entry(target: str) -> Callable[[], int]:
     return main
 
 
-plant_sim = _entry("fjm_plant_sim.plant_sim:main")
-fjm_driver = _entry("fjm_plant_sim.driver:main")
+plant_sim = _entry("fjm_plant_sim.nodes.plant_sim:main")
+fjm_driver = _entry("fjm_plant_sim.nodes.driver:main")
 reference = _entry("fjm_control.nodes.reference:main")
 zvdd_shaper = _entry("fjm_control.nodes.zvdd_shaper:main")
 pd_flc = _entry("fjm_control.nodes.pd_flc:main")

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-from fjm_control.shapers import SHAPERS, robustness_curve
+from fjm_control.core.shapers import SHAPERS, robustness_curve
 
 __all__ = ["DEFAULT_RATIOS", "write_robustness_figure"]
 
