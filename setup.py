@@ -1,8 +1,11 @@
+import runpy
 from glob import glob
 
 from setuptools import setup
 
 PACKAGE = "fjm_control"
+EXECUTABLES = runpy.run_path(f"{PACKAGE}/core/graph.py")["EXECUTABLES"]
+"""The node executables, from the one node table."""
 
 setup(
     name=PACKAGE,
@@ -23,17 +26,7 @@ setup(
     description="Fuzzy and input-shaping vibration control of a flexible joint manipulator (ROS 2).",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [
-            "fjm = fjm_control.tools.cli:main",
-            "plant_sim = fjm_control.ros.entry:plant_sim",
-            "fjm_driver = fjm_control.ros.entry:fjm_driver",
-            "reference = fjm_control.ros.entry:reference",
-            "zvdd_shaper = fjm_control.ros.entry:zvdd_shaper",
-            "pd_flc = fjm_control.ros.entry:pd_flc",
-            "nc_flc = fjm_control.ros.entry:nc_flc",
-            "mixer = fjm_control.ros.entry:mixer",
-            "recorder = fjm_control.ros.entry:recorder",
-            "composed = fjm_control.ros.entry:composed",
-        ],
+        "console_scripts": ["fjm = fjm_control.tools.cli:main",
+                            *(f"{name} = fjm_control.ros.entry:{name}" for name in EXECUTABLES)],
     },
 )

@@ -18,40 +18,29 @@ from typing import Any
 
 import rclpy
 
+from fjm_control.core.graph import COMPOSABLE, SCHEME_NODES
 from fjm_control.ros import entry
 from fjm_control.ros.common import spin_nodes
 
-CLASSES = {
-    "plant_sim": "fjm_plant_sim.nodes.plant_sim:PlantSimNode",
-    "reference": "fjm_control.nodes.reference:ReferenceNode",
-    "zvdd_shaper": "fjm_control.nodes.zvdd_shaper:ShaperNode",
-    "pd_flc": "fjm_control.nodes.pd_flc:PDFLCNode",
-    "nc_flc": "fjm_control.nodes.nc_flc:NCFLCNode",
-    "mixer": "fjm_control.nodes.mixer:MixerNode",
-}
-"""Node name -> class, for every node a scheme can compose."""
-
-
 def node_class(name: str) -> Any:
-    module, cls = CLASSES[name].split(":")
-    return getattr(importlib.import_module(module), cls)
+    """The Node subclass of executable ``name`` (one of :data:`COMPOSABLE`)."""
+    exe = COMPOSABLE[name]
+    return getattr(importlib.import_module(exe.module), exe.node_class)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from fjm_control.tools.run import NODES
-
     args = list(sys.argv if argv is None else argv)
     ros_args = args[args.index("--ros-args"):] if "--ros-args" in args else []
     own = args[1:len(args) - len(ros_args)]
     ap = argparse.ArgumentParser(prog="composed", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scheme", choices=tuple(NODES), default="pd_flc_flc")
+    ap.add_argument("--scheme", choices=tuple(SCHEME_NODES), default="pd_flc_flc")
     ap.add_argument("--nodes", default=None,
                     help="comma-separated subset of the scheme's nodes (default: all of them)")
     a = ap.parse_args(own)
-    names = list(NODES[a.scheme]) if a.nodes is None else [n for n in a.nodes.split(",") if n]
-    unknown = [n for n in names if n not in CLASSES]
+    names = list(SCHEME_NODES[a.scheme]) if a.nodes is None else [n for n in a.nodes.split(",") if n]
+    unknown = [n for n in names if n not in COMPOSABLE]
     if unknown or not names:
-        print(f"composed: unknown nodes {unknown}; known: {', '.join(CLASSES)}", file=sys.stderr)
+        print(f"composed: unknown nodes {unknown}; known: {', '.join(COMPOSABLE)}", file=sys.stderr)
         return 2
     rclpy.init(args=[args[0], *ros_args])
     stop = {"now": False}

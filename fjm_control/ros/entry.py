@@ -8,7 +8,8 @@ the node then ran until a second one (1 of 38 SIGINTs sent 1.0-1.4 s after the
 start of ``zvdd_shaper``). Each entry point here first installs a handler that
 only records SIGINT and SIGTERM, then imports the node module;
 :func:`fjm_control.ros.common.run_node` stops at once if one was recorded.
-This module imports nothing but the standard library.
+This module imports nothing but the standard library and the node table
+(:mod:`fjm_control.core.graph`, itself standard library only).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from __future__ import annotations
 import importlib
 import signal
 from typing import Any, Callable
+
+from fjm_control.core.graph import EXECUTABLES
 
 RECEIVED: list[int] = []
 """Signals received before the node's own handlers were installed."""
@@ -37,12 +40,5 @@ def _entry(target: str) -> Callable[[], int]:
     return main
 
 
-plant_sim = _entry("fjm_plant_sim.nodes.plant_sim:main")
-fjm_driver = _entry("fjm_plant_sim.nodes.driver:main")
-reference = _entry("fjm_control.nodes.reference:main")
-zvdd_shaper = _entry("fjm_control.nodes.zvdd_shaper:main")
-pd_flc = _entry("fjm_control.nodes.pd_flc:main")
-nc_flc = _entry("fjm_control.nodes.nc_flc:main")
-mixer = _entry("fjm_control.nodes.mixer:main")
-recorder = _entry("fjm_control.nodes.recorder:main")
-composed = _entry("fjm_control.nodes.composed:main")
+for _name, _exe in EXECUTABLES.items():
+    globals()[_name] = _entry(f"{_exe.module}:main")

@@ -9,14 +9,15 @@ from __future__ import annotations
 
 import os
 
-from fjm_control.tools.run import NODES, REALTIME_LEAD_S, SAMPLE_READERS
+from fjm_control.core.graph import SCHEME_NODES, sample_readers
+from fjm_control.tools.run import REALTIME_LEAD_S
 
 PACKAGE = "fjm_control"
 
 
 def overrides(scheme: str) -> dict[str, dict[str, object]]:
     """Per-node parameters set on top of the parameter file."""
-    readers = sum(1 for n in NODES[scheme] if n in SAMPLE_READERS) + 1
+    readers = sample_readers(scheme) + 1
     return {"plant_sim": {"wait_for_subscribers": readers}, "reference": {"start_delay": REALTIME_LEAD_S}}
 
 
@@ -33,7 +34,7 @@ def describe(scheme: str):
     extra = overrides(scheme)
     actions = [DeclareLaunchArgument("params_file", default_value=default,
                                      description=f"ROS parameter file for the {scheme} nodes")]
-    for name in NODES[scheme]:
+    for name in SCHEME_NODES[scheme]:
         parameters = [params_file] + ([extra[name]] if name in extra else [])
         actions.append(Node(package=PACKAGE, executable=name, name=name, output="screen",
                             parameters=parameters))

@@ -27,26 +27,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fjm_control.core.graph import EXECUTABLES, SAMPLE_READERS, SCHEME_NODES, sample_readers
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
-NODES = {
-    "pd_flc": ("plant_sim", "reference", "pd_flc", "mixer"),
-    "pd_flc_flc": ("plant_sim", "reference", "pd_flc", "nc_flc", "mixer"),
-    "pd_flc_is": ("plant_sim", "reference", "zvdd_shaper", "pd_flc", "mixer"),
-}
-"""Processes of each scheme (one entry point each)."""
-
-MODULES = {
-    "plant_sim": "fjm_plant_sim.nodes.plant_sim",
-    "reference": "fjm_control.nodes.reference",
-    "zvdd_shaper": "fjm_control.nodes.zvdd_shaper",
-    "pd_flc": "fjm_control.nodes.pd_flc",
-    "nc_flc": "fjm_control.nodes.nc_flc",
-    "mixer": "fjm_control.nodes.mixer",
-    "recorder": "fjm_control.nodes.recorder",
-    "composed": "fjm_control.nodes.composed",
-}
 IDLE_READER = """
 import rclpy, signal
 from sensor_msgs.msg import JointState
@@ -63,13 +47,7 @@ while not stop:
     ex.spin_once(timeout_sec=0.1)
 """
 """A process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
-SAMPLE_READERS = ("zvdd_shaper", "pd_flc", "nc_flc")
-"""Nodes that read every plant sample; with the reference node and the recorder, the plant
-waits for all of them before its first sample."""
 PLANTS = ("plant_sim", "external")
-RT_PRIORITY = {"plant_sim": 60, "composed": 60, "recorder": 40, "default": 50}
-"""SCHED_FIFO priorities with ``--realtime``: the sample clock above the controllers, the
-recorder below them (it must keep up, not preempt the loop)."""
 RECORDER_DRAIN_S = 0.5
 """After the other nodes have stopped, the recorder gets this long to take in what is in flight."""
 REALTIME_LEAD_S = 4.0
@@ -109,7 +87,7 @@ def command(node: str) -> list[str]:
     found = shutil.which(node)
     if found:
         return [found]
-    return [sys.executable, "-m", MODULES[node]]
+    return [sys.executable, "-m", EXECUTABLES[node].module]
 
 
 def node_args(node: str, scheme: str, params: pathlib.Path, lockstep: bool, duration: float,
@@ -127,7 +105,7 @@ def composed_args(scheme: str, params: pathlib.Path, lockstep: bool, duration: f
                   logdir: pathlib.Path, rate_hz: float | None = None,
                   extra_params: tuple[pathlib.Path, ...] = (), nodes: tuple[str, ...] | None = None) -> list[str]:
     """Arguments of the ``composed`` entry point: each node's settings prefixed with its name."""
-    nodes = nodes if nodes is not None else NODES[scheme]
+    nodes = nodes if nodes is not None else SCHEME_NODES[scheme]
     args = ["--scheme", scheme, "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(params)]
     for extra in extra_params:
         args += ["--params-file", str(extra)]
@@ -147,8 +125,7 @@ def node_sets(node: str, scheme: str, lockstep: bool, duration: float, logdir: p
     if rate_hz is not None and node in ("plant_sim", *SAMPLE_READERS):
         sets["rate_hz"] = repr(float(rate_hz))
     if node == "plant_sim":
-        sets["wait_for_subscribers"] = str(sum(1 for n in NODES[scheme] if n in SAMPLE_READERS) + 2
-                                           + (bag is not None))
+        sets["wait_for_subscribers"] = str(sample_readers(scheme) + 2 + (bag is not None))
         sets["stats_file"] = str(logdir / "plant_stats.json")
     if lockstep:
         if node == "plant_sim":
@@ -281,7 +258,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
     ``composed`` runs the scheme's nodes in one process (the ``composed`` entry point);
     ``idle_readers`` adds that many processes that only subscribe to the joint states;
     ``extra_params`` are parameter files applied over the scheme's (later ones win);
-    ``realtime`` asks for SCHED_FIFO and locked memory in every node (:data:`RT_PRIORITY`),
+    ``realtime`` asks for SCHED_FIFO and locked memory in every node (``rt_priority`` of :data:`fjm_control.core.graph.EXECUTABLES`),
     ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/ros/realtime.py``);
     ``pin`` (with ``realtime``) puts the plant alone on the last CPU and every other node on the
     rest; ``plant="external"`` starts no plant: the controllers run against whatever already publishes
@@ -330,7 +307,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             return
         if procs:
             return
-        names = tuple(n for n in NODES[scheme] if plant == "plant_sim" or n != "plant_sim")
+        names = tuple(n for n in SCHEME_NODES[scheme] if plant == "plant_sim" or n != "plant_sim")
         launches = {name: command(name) + node_args(name, scheme, params, lockstep, duration, logdir,
                                                     rate_hz, bag, storage, extra_params)
                     for name in names}
@@ -346,7 +323,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             f = open(logdir / f"{name}.log", "w")
             penv = dict(env)
             if realtime and not name.startswith("idle_reader"):
-                penv[REALTIME_ENV] = str(RT_PRIORITY.get(name, RT_PRIORITY["default"]))
+                penv[REALTIME_ENV] = str(EXECUTABLES[name].rt_priority)
                 ncpu = os.cpu_count() or 1
                 if pin and ncpu > 1:
                     cpus = [ncpu - 1] if name == "plant_sim" else list(range(ncpu - 1))
