@@ -13,7 +13,8 @@ from rosgraph import BIN, Probe, env_for
 
 from fjm_control.tools import check_driver as cd
 from fjm_control.ros.common import BadMessage, read_command
-from fjm_plant_sim.device import DriverCore, Guard, SimulatedDevice, SimulatedDeviceConfig
+from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig
+from fjm_plant_sim.safety import DriverCore, Guard
 
 BROKEN = pathlib.Path(__file__).parent / "broken_drivers"
 sys.path.insert(0, str(BROKEN))

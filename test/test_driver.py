@@ -1,7 +1,6 @@
-"""The driver side: hub-angle latch, guard and driver core without ROS; the ``fjm_driver``
-lifecycle template as a process (transitions, 0 V on every way out, start-up refusals)."""
+"""The ``fjm_driver`` lifecycle template as a process (transitions, 0 V on every way out,
+start-up refusals)."""
 
-import math
 import os
 import pathlib
 import signal
@@ -11,109 +10,7 @@ import sys
 import pytest
 from rosgraph import BIN, Probe, env_for, new_domain
 
-from fjm_plant_sim.device import (
-    Device, DeviceError, DriverCore, Guard, SimulatedDevice, SimulatedDeviceConfig, device_classes,
-)
-from fjm_plant_sim.model import HubLimit, Plant
-
 RECORDING = pathlib.Path(__file__).parent / "broken_drivers" / "_recording.py"
-LIM = math.radians(90.0)
-
-
-def test_hub_limit_latches_until_reset_then_only_lets_the_hub_come_back():
-    h = HubLimit(LIM)
-    assert h.gate(1.0, 3.0) == 3.0 and not h.tripped
-    assert h.gate(LIM + 1e-6, 3.0) == 0.0 and h.tripped
-    assert h.gate(1.0, 3.0) == 0.0 and h.gate(1.0, -3.0) == 0.0
-    assert h.gate(LIM + 0.1, -3.0) == 0.0
-    ok, msg = h.reset(LIM + 0.1)
-    assert ok and "beyond" in msg and h.recovering and not h.tripped
-    assert h.gate(LIM + 0.1, 3.0) == 0.0
-    assert h.gate(LIM + 0.1, -3.0) == -3.0
-    assert h.gate(LIM - 0.01, 3.0) == 3.0 and not h.recovering
-    assert h.gate(LIM + 0.01, 3.0) == 0.0 and h.tripped and h.trips == 2
-    assert h.reset(LIM - 0.5) == (True, "reset: latch cleared")
-    assert h.gate(-LIM - 0.01, -1.0) == 0.0 and h.tripped
-
-
-def test_hub_limit_trips_on_a_non_finite_angle_and_can_be_off():
-    h = HubLimit(LIM)
-    assert h.gate(math.nan, 1.0) == 0.0 and h.tripped
-    off = HubLimit(None)
-    assert off.gate(100.0, 2.0) == 2.0 and off.reset(100.0) == (True, "no hub limit configured")
-    for bad in (0.0, -1.0, math.inf, math.nan):
-        with pytest.raises(ValueError, match="hub limit"):
-            HubLimit(bad)
-
-
-def test_guard_clamps_times_out_and_latches():
-    g = Guard(10.0, 0.005, LIM)
-    assert g.output(0.0, 25.0, 0.001) == 10.0
-    assert g.output(0.0, -25.0, 0.001) == -10.0
-    assert g.output(0.0, math.nan, 0.001) == 0.0
-    assert g.output(0.0, 4.0, 0.0051) == 0.0
-    assert g.output(0.0, None, 0.0) == 0.0
-    assert g.output(2.0, 4.0, 0.001) == 0.0 and g.hub.tripped
-    assert Guard(None, 0.005, None).output(5.0, 500.0, 0.0) == 500.0
-    for kw in (dict(voltage_limit=0.0), dict(command_timeout=0.0), dict(command_timeout=math.inf)):
-        args = dict(voltage_limit=10.0, command_timeout=0.005, hub_limit=None) | kw
-        with pytest.raises(ValueError, match=next(iter(kw))):
-            Guard(**args)
-
-
-def test_driver_core_reports_the_voltage_held_over_the_period_that_ended():
-    dev = SimulatedDevice(SimulatedDeviceConfig("srv02"), 1e-3)
-    dev.open()
-    core = DriverCore(dev, Guard(10.0, 0.005, LIM))
-    plant = Plant("srv02", 1e-3)
-    x = (0.0, 0.0, 0.0, 0.0)
-    volts = [0.0, 3.0, 12.0, -4.0, 0.0]
-    for k, v in enumerate(volts):
-        state, held = core.sample()
-        assert state == pytest.approx(dev.sensor(x) if not dev.sensor.exact else x, abs=1e-12)
-        assert held == (0.0 if k == 0 else max(-10.0, min(10.0, volts[k - 1])))
-        core.command(v, k * 1e-3)
-        core.actuate(k * 1e-3 + 1e-4)
-        x = plant.step(x, v)
-    core.stop()
-    assert dev.volts == 0.0 and dev.plant is None
-    core.stop()
-
-
-def test_each_loss_of_the_command_stream_is_logged_once_with_its_ages():
-    dev = SimulatedDevice(SimulatedDeviceConfig("srv02"), 1e-3)
-    dev.open()
-    core = DriverCore(dev, Guard(10.0, 0.003, None))
-    applied = []
-    for k in range(12):
-        t = k * 1e-3
-        if k in (1, 2, 9):
-            core.command(2.0, t - 2e-4)
-        core.sample()
-        core.published(t + 1e-5)
-        applied.append(core.actuate(t + 5e-5, report_stamp_ns=k + 1))
-    assert applied == [0.0] + [2.0] * 4 + [0.0] * 4 + [2.0] * 3
-    assert core.trips.count == 1 and core.stats["watchdog_zero"] == 5
-    assert core.trips.message() == "watchdog: no command for 3.2 ms, 0 V applied (1 times so far)"
-    ((stamp, zero, reported),) = core.trips.log
-    assert stamp == 6
-    assert zero == pytest.approx(5e-3 + 5e-5 - (2e-3 - 2e-4))
-    assert reported == pytest.approx(6e-3 + 1e-5 - (2e-3 - 2e-4))
-    assert core.trips.summary() == {"trips": 1, "zero_ms_max": pytest.approx(zero * 1e3),
-                                    "reported_ms_max": pytest.approx(reported * 1e3)}
-    core.stop()
-
-
-def test_simulated_device_needs_open_and_saturates_at_its_range():
-    dev = SimulatedDevice(SimulatedDeviceConfig("srv02"), 1e-3)
-    with pytest.raises(DeviceError):
-        dev.read()
-    dev.open()
-    assert dev.write(30.0) == 10.0 and dev.output_limit == 10.0
-    assert SimulatedDevice(SimulatedDeviceConfig("paper"), 1e-3).output_limit is None
-    assert device_classes()["sim"] is SimulatedDevice and issubclass(SimulatedDevice, Device)
-    with pytest.raises(ValueError, match="profile"):
-        SimulatedDeviceConfig("moon")
 
 
 # ---------------------------------------------------------------------------- the node as a process
@@ -193,7 +90,6 @@ def stop(proc, sig=signal.SIGINT, timeout=10.0):
         raise AssertionError("the driver did not stop")
 
 
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_lifecycle_transitions_gate_the_loop_and_every_way_down_writes_0_volts(domain, tmp_path):
     env = env_for(domain, tmp_path)
     p = start_recording(env, tmp_path, "-p", "autostart:=false")
@@ -303,7 +199,7 @@ def test_the_driver_confines_discovery_to_localhost_unless_told(given, want, tmp
     env.update(ROS_LOG_DIR=str(tmp_path), ROS_DOMAIN_ID=str(new_domain()))
     if given is not None:
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = given
-    code = ("import os\nfrom fjm_plant_sim import driver\n"
+    code = ("import os\nfrom fjm_plant_sim.nodes import driver\n"
             "c = driver.main(['fjm_driver', '--ros-args', '-p', 'rate_hz:=0.0'])\n"
             "print(c, os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE'))\n")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)

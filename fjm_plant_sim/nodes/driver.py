@@ -1,7 +1,8 @@
 """``fjm_driver``: the template of a hardware driver, a managed (lifecycle) node around one device.
 
 It meets the contract of docs/hardware.md with any :class:`fjm_plant_sim.device.Device`
-(``device: sim`` is the plant model). Lifecycle:
+(``device: sim`` is the plant model), its loop and safety being
+:class:`fjm_plant_sim.safety.DriverCore`. Lifecycle:
 
 * configure: check the parameters against the device (a real device must have a
   clamp and a hub limit), open the device (0 V);
@@ -35,24 +36,18 @@ from fjm_control.ros.common import (
 )
 from fjm_control.core.params import check, spec
 
-from fjm_plant_sim.device import DEVICES, Device, DeviceError, DriverCore, Guard, State, device_classes
-from fjm_plant_sim.nodes.plant_sim import RESET
+from fjm_plant_sim.device import Device, DeviceError, State, device_classes, device_names
+from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
-
-
-def _device_names() -> tuple[str, ...]:
-    from importlib.metadata import entry_points
-
-    return tuple(dict.fromkeys([*DEVICES, *(ep.name for ep in entry_points(group="fjm.devices"))]))
 
 
 @dataclasses.dataclass(frozen=True)
 class DriverConfig:
     """Parameters of ``fjm_driver``; structural, so read-only. The device's own are ``device.*``."""
 
-    device: str = spec("sim", choices=_device_names(), read_only=True,
+    device: str = spec("sim", choices=device_names(), read_only=True,
                        doc="device class: DEVICES or the fjm.devices entry points")
     rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="sample rate")
     voltage_limit: float = spec(10.0, 0.0, 1e6, unit="V", read_only=True,
@@ -213,18 +208,14 @@ class DriverNode(LifecycleNode):
             msg = self.make_message(ns, state, held)
             core.published(time.monotonic())
             self.pub.publish(msg)
-            was = core.guard.hub.tripped
-            trips = core.trips.count
             core.actuate(time.monotonic())
-            if core.trips.count != trips:
+            if core.watchdog_tripped:
                 self.get_logger().warning(core.trips.message(), throttle_duration_sec=1.0)
         except Exception as exc:
             self.fault(exc)
             return
-        if core.guard.hub.tripped and not was:
-            self.get_logger().error(
-                f"hub at {math.degrees(state[0]):.1f} deg beyond the {self.config.hub_limit_deg:g} deg "
-                f"limit: 0 V until {RESET} is called")
+        if core.hub_latched:
+            self.get_logger().error(hub_trip_message(core.theta, self.config.hub_limit_deg))
 
     def fault(self, exc: Exception) -> None:
         """A failure in the loop (device or bug): 0 V, close, end unconfigured."""

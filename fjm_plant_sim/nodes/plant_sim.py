@@ -13,7 +13,7 @@ sample's stamp) and consumes ``/fjm/voltage_cmd``.
 * Hub-angle limit (both modes): a sample with ``|theta| > hub_limit_deg`` latches
   0 V until ``/fjm/reset`` (``std_srvs/Trigger``) is called; after a reset with
   the hub still beyond the limit only voltages toward 0 apply
-  (:class:`fjm_plant_sim.model.HubLimit`).
+  (:class:`fjm_plant_sim.safety.HubLimit`).
 * Lock-step mode: the node publishes ``/clock``; after each sample it waits
   for the command stamped with that sample, then advances one period with it
   (the offline loop with ``delay=0``). Without a command within
@@ -46,10 +46,8 @@ from fjm_control.ros.common import (
 from fjm_control.core.params import check, spec, specs
 
 from fjm_plant_sim.clock import SampleClock
-from fjm_plant_sim.device import WatchdogTrips
-from fjm_plant_sim.model import PROFILES, HubLimit, Plant, Sensor, profile
-
-RESET = "/fjm/reset"
+from fjm_plant_sim.model import PROFILES, Plant, Sensor, profile
+from fjm_plant_sim.safety import RESET, HubLimit, WatchdogTrips
 
 
 STATS_WINDOW = 600_000

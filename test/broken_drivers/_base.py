@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 from types import ModuleType
 
-from fjm_plant_sim.device import Guard
+from fjm_plant_sim.safety import Guard
 
 
 def run(module: ModuleType, argv: list[str] | None = None) -> int:

@@ -1,6 +1,6 @@
 """Broken: declares a 5 V clamp but passes any finite command through."""
 
-from fjm_plant_sim.device import Guard
+from fjm_plant_sim.safety import Guard
 
 ARGS = ["-p", "device.profile:=paper", "-p", "voltage_limit:=5.0"]
 FAILS = {"clamp"}

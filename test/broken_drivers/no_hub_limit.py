@@ -1,6 +1,6 @@
 """Broken: declares a 90 deg hub limit but never trips it."""
 
-from fjm_plant_sim.device import Guard
+from fjm_plant_sim.safety import Guard
 
 ARGS = ["-p", "device.profile:=srv02"]
 FAILS = {"hub limit: trip", "hub limit: latch and reset"}

@@ -1,6 +1,6 @@
 """Broken: keeps applying the last command for ever when commands stop."""
 
-from fjm_plant_sim.device import Guard
+from fjm_plant_sim.safety import Guard
 
 ARGS = ["-p", "device.profile:=srv02"]
 FAILS = {"watchdog"}
