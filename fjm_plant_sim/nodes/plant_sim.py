@@ -5,6 +5,9 @@ Publishes one ``sensor_msgs/JointState`` per sample on ``/fjm/joint_states``
 the voltage held on the motor during the sample period that ended at this
 sample's stamp) and consumes ``/fjm/voltage_cmd``.
 
+The loop and its safety are :class:`fjm_plant_sim.safety.DriverCore` over a
+:class:`fjm_plant_sim.device.SimulatedDevice`, the code a hardware driver runs.
+
 * Real-time mode (default): a wall-clock timer at ``rate_hz``. At each tick the
   state is advanced with the voltage held since the last tick, the sample is
   published, and the newest command becomes the voltage for the next period
@@ -26,11 +29,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import threading
 import time
-from collections import deque
-
-import numpy as np
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -46,13 +45,10 @@ from fjm_control.ros.common import (
 from fjm_control.core.params import check, spec, specs
 
 from fjm_plant_sim.clock import SampleClock
-from fjm_plant_sim.model import PROFILES, Plant, Sensor, profile
-from fjm_plant_sim.safety import RESET, HubLimit, WatchdogTrips
-
-
-STATS_WINDOW = 600_000
-"""Latency and jitter are reported over the last this many samples (10 min at 1 kHz), so a
-long run on hardware keeps bounded memory."""
+from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig, State
+from fjm_plant_sim.model import PROFILES, profile
+from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
+from fjm_plant_sim.stats import LoopStats
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,7 +86,7 @@ class PlantSimConfig:
 
 
 class PlantSimNode(Node):
-    """Integrates the plant and publishes its samples; see the module docstring."""
+    """The simulated plant behind the driver's loop; see the module docstring."""
 
     def __init__(self) -> None:
         super().__init__("plant_sim")
@@ -101,226 +97,230 @@ class PlantSimNode(Node):
         self.config = c
         self.dt = 1.0 / c.rate_hz
         self.dt_ns = int(round(1e9 / c.rate_hz))
-        self.plant = Plant(prof, self.dt, voltage_limit=c.voltage_limit if c.voltage_limit > 0 else None)
-        self.sensor = Sensor(prof.sensor)
-        self.hub = HubLimit(math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None)
-        self._theta = 0.0
-        self.x: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
-        self.k = 0
-        self.v_hold = 0.0
-        self.finished = False
-        self.n_samples = int(round(c.duration * c.rate_hz)) if c.duration > 0 else None
+        device = SimulatedDevice(SimulatedDeviceConfig(c.profile), self.dt,
+                                 voltage_limit=c.voltage_limit if c.voltage_limit > 0 else None)
+        device.open()
+        self.core = DriverCore(device, Guard(device.output_limit, c.command_timeout,
+                                             math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None))
+        self.stats = LoopStats(self.dt)
         self.bad = BadInputCounter(self)
-        self.stats = {"samples": 0, "watchdog_zero": 0, "stale_in_control": 0, "late": 0,
-                      "lockstep_timeouts": 0, "hub_trips": 0}
-        self._stale_pending = 0
-        self._had_command = False
-        self.trips = WatchdogTrips()
-        self._newest_ns: int | None = None
-        self._lock = threading.Lock()
-        self.clock: SampleClock | None = None
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
-        self._published: dict[int, float] = {}
-        self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
-        self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
-        self._cmd: tuple[int, float, float] | None = None
         self._msg = JointState()
         self._msg.name = list(JOINT_NAMES)
         self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.cmd_sub = self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS)
         self.create_service(Trigger, RESET, self.on_reset)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        if c.lockstep:
-            self.clock_pub = self.create_publisher(ClockMsg, "/clock", 10)
-            self.t0_ns = 0
-            self._sent_at = -math.inf
-            self._wait_from = time.monotonic()
-            self.create_timer(0.005, self.lockstep_watch, clock=steady)
-            self._started = False
-        else:
-            self.t0_ns = None
-            if c.sample_clock == "thread":
-                self._starter = self.create_timer(0.01, self.start_clock, clock=steady)
-            else:
-                self.create_timer(self.dt, self.tick, clock=steady)
+        self.loop: RealTimeLoop | LockStepLoop = (LockStepLoop if c.lockstep else RealTimeLoop)(self)
         self.get_logger().info(
             f"plant_sim: profile {c.profile}, {c.rate_hz:g} Hz, "
-            f"{'lock-step' if c.lockstep else 'real-time'}, limit {self.plant.voltage_limit} V, "
+            f"{'lock-step' if c.lockstep else 'real-time'}, limit {device.plant.voltage_limit} V, "
             f"hub limit {c.hub_limit_deg:g} deg"
         )
+
+    @property
+    def finished(self) -> bool:
+        """The run is over: ``duration`` reached, the sample clock failed, or stopping."""
+        return self.loop.finished
 
     def readers_ready(self) -> bool:
         """``wait_for_subscribers`` readers matched and, when waiting at all, a command source."""
         n = self.config.wait_for_subscribers
         return n == 0 or (self.pub.get_subscription_count() >= n and self.cmd_sub.get_publisher_count() >= 1)
 
-    def stamp_ns(self, k: int) -> int:
-        return self.t0_ns + k * self.dt_ns
-
-    def publish_sample(self) -> None:
-        th, al, thd, ald = self.x if self.sensor.exact else self.sensor(self.x)
-        self._theta = th
+    def publish(self, ns: int, state: State, held: float) -> None:
+        """Send the sample stamped ``ns`` (ns): ``state`` (rad, rad/s), ``held`` (V) in ``effort[0]``."""
         msg = self._msg
-        ns = self.stamp_ns(self.k)
         set_stamp_ns(msg.header.stamp, ns)
+        th, al, thd, ald = state
         msg.position = [th, al]
         msg.velocity = [thd, ald]
-        msg.effort = [self.v_hold, 0.0]
-        if self.config.lockstep:
-            clk = ClockMsg()
-            set_stamp_ns(clk.clock, ns)
-            self.clock_pub.publish(clk)
-            self._sent_at = time.monotonic()
-        with self._lock:
-            self._published[ns] = time.monotonic()
-            if len(self._published) > 256:
-                del self._published[next(iter(self._published))]
-            self._newest_ns = ns
-        self.trips.published(time.monotonic())
+        msg.effort = [held, 0.0]
+        self.stats.published(ns, time.monotonic())
+        self.core.published(time.monotonic())
         self.pub.publish(msg)
-        self.stats["samples"] += 1
+        self.stats.counts["samples"] += 1
+
+    def log_decision(self) -> None:
+        """The warning of a watchdog trip and the error of a hub latch, for the newest decision."""
+        core = self.core
+        if core.watchdog_tripped:
+            self.get_logger().warning(core.trips.message(), throttle_duration_sec=1.0)
+        if core.hub_latched:
+            self.get_logger().error(hub_trip_message(core.theta, self.config.hub_limit_deg))
 
     def on_command(self, msg: JointState) -> None:
         try:
-            v = read_command(msg)
-            ns = read_stamp(msg.header.stamp)
-            if not self.config.lockstep:
-                check_answer_stamp(ns, self._cmd[0] if self._cmd is not None else self.t0_ns, self._newest_ns)
+            volts = read_command(msg)
+            self.loop.on_command(read_stamp(msg.header.stamp), volts)
         except BadMessage as exc:
             self.bad(str(exc))
-            return
-        if self.config.lockstep:
-            if self._started and ns == self.stamp_ns(self.k) and not self.finished:
-                self.advance(v)
-            return
-        now = time.monotonic()
-        with self._lock:
-            sent = self._published.pop(ns, None)
-        if sent is not None:
-            self.latency_s.append(now - sent)
-        self._cmd = (ns, v, now)
 
-    def advance(self, volts: float) -> None:
-        """Hold ``volts`` (clamped) over one period, then publish the next sample."""
-        self.x = self.plant.step(self.x, self.gate(volts))
-        self.v_hold = self.plant.last_applied
+    def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success, response.message = self.core.reset()
+        self.get_logger().warning(response.message)
+        return response
+
+    def summary(self) -> dict:
+        """Counters and loop timing (:meth:`fjm_plant_sim.stats.LoopStats.timing`, in µs)."""
+        n, core = self.stats.counts, self.core
+        return {"samples": n["samples"], "watchdog_zero": core.stats["watchdog_zero"],
+                "stale_in_control": n["stale_in_control"], "late": n["late"],
+                "lockstep_timeouts": n["lockstep_timeouts"], "hub_trips": core.guard.hub.trips,
+                "bad_input": dict(self.bad.counts), "watchdog": core.trips.summary(), **self.stats.timing()}
+
+    def on_exit(self) -> None:
+        self.loop.stop()
+        summary = self.summary()
+        self.get_logger().info(f"plant_sim stopping: {summary}")
+        if self.stats_file:
+            with open(self.stats_file, "w") as f:
+                json.dump({**summary, "watchdog_trips": list(self.core.trips.log)}, f)
+
+
+class _Loop:
+    """Sample ``k`` of a run on ``node``, stamped ``t0_ns + k dt_ns``, until ``duration``."""
+
+    def __init__(self, node: PlantSimNode, t0_ns: int | None) -> None:
+        c = node.config
+        self.node = node
+        self.core = node.core
+        self.t0_ns = t0_ns
+        self.k = 0
+        self.finished = False
+        self.n_samples = int(round(c.duration * c.rate_hz)) if c.duration > 0 else None
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def stamp_ns(self, k: int) -> int:
+        return self.t0_ns + k * self.node.dt_ns
+
+    def count(self) -> None:
+        """One period more; finished after ``duration``."""
         self.k += 1
-        self.publish_sample()
-        self._wait_from = time.monotonic()
         if self.n_samples is not None and self.k >= self.n_samples:
             self.finished = True
 
-    def lockstep_watch(self) -> None:
-        if self.finished:
-            return
+    def stop(self) -> None:
+        self.finished = True
+
+
+class RealTimeLoop(_Loop):
+    """At each tick: read (advancing one period), publish, then decide the next period's voltage
+    from the newest command (the watchdog's 0 V if it is older than ``command_timeout``)."""
+
+    def __init__(self, node: PlantSimNode) -> None:
+        super().__init__(node, None)
+        self.clock: SampleClock | None = None
+        if node.config.sample_clock == "thread":
+            self._starter = node.create_timer(0.01, self.start_clock, clock=self.steady)
+        else:
+            node.create_timer(node.dt, self.tick, clock=self.steady)
+
+    def on_command(self, ns: int, volts: float) -> None:
+        """A command answering the sample stamped ``ns``; BadMessage unless it answers a sample
+        published and not older than the newest command's."""
+        cmd = self.core.newest
+        check_answer_stamp(ns, cmd[2] if cmd is not None else self.t0_ns, self.node.stats.newest_ns())
         now = time.monotonic()
-        if not self._started:
-            if not self.readers_ready():
-                self._wait_from = now
-                return
-            self._started = True
-            self.publish_sample()
-            return
-        limit = self.config.startup_timeout if self.k == 0 else self.config.lockstep_timeout
-        if now - self._wait_from > limit:
-            self.stats["lockstep_timeouts"] += 1
-            self.get_logger().warning(f"no command for sample {self.k} within {limit:g} s: applying 0 V")
-            self.advance(0.0)
-        elif now - self._sent_at > self.config.resend_period:
-            self.publish_sample()
+        self.node.stats.answered(ns, now)
+        self.core.command(volts, now, ns)
 
     def tick(self) -> None:
         if self.finished:
             return
+        node, core = self.node, self.core
         if self.t0_ns is None:
-            if not self.readers_ready():
+            if not node.readers_ready():
                 return
-            self.t0_ns = self.get_clock().now().nanoseconds
-        self.tick_s.append(time.monotonic())
-        if self.k > 0:
-            self.x = self.plant.step(self.x, self.v_hold)
-            self.v_hold = self.plant.last_applied
-        self.publish_sample()
-        cmd = self._cmd
-        now = time.monotonic()
-        received = cmd[2] if cmd is not None else -math.inf
-        age = now - received
-        fresh = age <= self.config.command_timeout
-        if self.trips.update(fresh, now, received, self.stamp_ns(self.k + 1)):
-            self.get_logger().warning(self.trips.message(), throttle_duration_sec=1.0)
-        if fresh:
-            if cmd[0] != self.stamp_ns(self.k - 1):
-                self.stats["late"] += 1
-            self.v_hold = self.plant.saturate(cmd[1])
-            self._had_command = True
-            self.stats["stale_in_control"] += self._stale_pending
-            self._stale_pending = 0
-        else:
-            self.stats["watchdog_zero"] += 1
-            self._stale_pending += self._had_command
-            self.v_hold = 0.0
-        self.v_hold = self.gate(self.v_hold)
-        self.k += 1
-        if self.n_samples is not None and self.k >= self.n_samples:
-            self.finished = True
+            self.t0_ns = node.get_clock().now().nanoseconds
+        node.stats.ticked(time.monotonic())
+        state, held = core.sample()
+        node.publish(self.stamp_ns(self.k), state, held)
+        core.actuate(time.monotonic(), self.stamp_ns(self.k + 1))
+        applied = core.applied
+        node.stats.decided(applied[2] if applied is not None else None, self.stamp_ns(self.k - 1))
+        node.log_decision()
+        self.count()
 
     def start_clock(self) -> None:
         """Start the sample-clock thread from the executor, so that it inherits the scheduling
         policy and priority the process was given after construction (``FJM_REALTIME``)."""
         self._starter.cancel()
         if self.clock is None and not self.finished:
-            self.clock = SampleClock(self.clocked_tick, self.dt).start()
+            self.clock = SampleClock(self.clocked_tick, self.node.dt).start()
 
     def clocked_tick(self) -> None:
         """:meth:`tick` on the sample-clock thread; an error there ends the node, logged."""
         try:
             self.tick()
         except Exception as exc:
-            self.get_logger().error(f"sample clock stopped: {type(exc).__name__}: {exc}")
+            self.node.get_logger().error(f"sample clock stopped: {type(exc).__name__}: {exc}")
             self.finished = True
             raise
 
-    def gate(self, volts: float) -> float:
-        """``volts`` through the hub-angle latch, for the newest published hub angle."""
-        was = self.hub.tripped
-        v = self.hub.gate(self._theta, volts)
-        if self.hub.tripped and not was:
-            self.stats["hub_trips"] += 1
-            self.get_logger().error(
-                f"hub at {math.degrees(self._theta):.1f} deg beyond the {self.config.hub_limit_deg:g} deg "
-                f"limit: 0 V until {RESET} is called")
-        return v
-
-    def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        response.success, response.message = self.hub.reset(self._theta)
-        self.get_logger().warning(response.message)
-        return response
-
-    def summary(self) -> dict:
-        """Counters and loop timing over the last :data:`STATS_WINDOW` samples: latency (sample
-        published -> its command received) and period jitter (|tick interval - period|), in µs."""
-        out: dict = {**self.stats, "bad_input": dict(self.bad.counts), "watchdog": self.trips.summary()}
-        if len(self.tick_s) > 2:
-            ticks = np.asarray(self.tick_s)
-            out["rate_hz"] = (len(ticks) - 1) / (ticks[-1] - ticks[0])
-            out["jitter_us"] = _percentiles(np.abs(np.diff(ticks) - self.dt) * 1e6)
-        if self.latency_s:
-            out["latency_us"] = _percentiles(np.asarray(self.latency_s) * 1e6)
-        return out
-
-    def on_exit(self) -> None:
-        self.finished = True
+    def stop(self) -> None:
+        super().stop()
         if self.clock is not None:
             self.clock.stop()
-        summary = self.summary()
-        self.get_logger().info(f"plant_sim stopping: {summary}")
-        if self.stats_file:
-            with open(self.stats_file, "w") as f:
-                json.dump({**summary, "watchdog_trips": list(self.trips.log)}, f)
 
 
-def _percentiles(v: np.ndarray) -> dict[str, float]:
-    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "max": float(v.max())}
+class LockStepLoop(_Loop):
+    """Publish sample k (and ``/clock``), wait for the command stamped with it, hold it over one
+    period; 0 V after ``lockstep_timeout``; re-send the waiting sample every ``resend_period``."""
+
+    def __init__(self, node: PlantSimNode) -> None:
+        super().__init__(node, 0)
+        self.clock_pub = node.create_publisher(ClockMsg, "/clock", 10)
+        self._sent_at = -math.inf
+        self._wait_from = time.monotonic()
+        self._started = False
+        self._sample: tuple[State, float] | None = None
+        node.create_timer(0.005, self.watch, clock=self.steady)
+
+    def publish(self) -> None:
+        """Send the waiting sample k, first on ``/clock``."""
+        ns = self.stamp_ns(self.k)
+        clk = ClockMsg()
+        set_stamp_ns(clk.clock, ns)
+        self.clock_pub.publish(clk)
+        self._sent_at = time.monotonic()
+        self.node.publish(ns, *self._sample)
+
+    def read(self) -> None:
+        """Read sample k (advancing one period after the first) and send it."""
+        self._sample = self.core.sample()
+        self.publish()
+
+    def on_command(self, ns: int, volts: float) -> None:
+        if self._started and ns == self.stamp_ns(self.k) and not self.finished:
+            self.advance(volts)
+
+    def advance(self, volts: float) -> None:
+        """Hold ``volts`` (guarded) over one period, then publish the next sample."""
+        self.core.hold(volts)
+        self.node.log_decision()
+        self.count()
+        self.read()
+        self._wait_from = time.monotonic()
+
+    def watch(self) -> None:
+        if self.finished:
+            return
+        now = time.monotonic()
+        if not self._started:
+            if not self.node.readers_ready():
+                self._wait_from = now
+                return
+            self._started = True
+            self.read()
+            return
+        c = self.node.config
+        limit = c.startup_timeout if self.k == 0 else c.lockstep_timeout
+        if now - self._wait_from > limit:
+            self.node.stats.counts["lockstep_timeouts"] += 1
+            self.node.get_logger().warning(f"no command for sample {self.k} within {limit:g} s: applying 0 V")
+            self.advance(0.0)
+        elif now - self._sent_at > c.resend_period:
+            self.publish()
 
 
 def main(argv: list[str] | None = None) -> int:

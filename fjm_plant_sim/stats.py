@@ -1,0 +1,88 @@
+"""The simulator's loop statistics, free of ROS: counts, command latency and period jitter."""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+import numpy as np
+
+STATS_WINDOW = 600_000
+"""Latency and jitter are reported over the last this many samples (10 min at 1 kHz), so a
+long run on hardware keeps bounded memory."""
+
+
+class LoopStats:
+    """What ``plant_sim`` counts and times, on the clock of ``time.monotonic`` (s).
+
+    Samples are published by the sample loop and answered on the executor
+    thread: the sent times and the newest stamp are kept under one lock.
+    ``counts``: ``samples`` published (re-sends included), ``stale_in_control``
+    (periods at 0 V by the watchdog while commands flow), ``late`` (the
+    applied command answered an older sample than the one before),
+    ``lockstep_timeouts``.
+    """
+
+    def __init__(self, dt: float) -> None:
+        self.dt = dt
+        self.counts = {"samples": 0, "stale_in_control": 0, "late": 0, "lockstep_timeouts": 0}
+        self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
+        self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
+        self._lock = threading.Lock()
+        self._sent: dict[int, float] = {}
+        self._newest_ns: int | None = None
+        self._stale_pending = 0
+        self._had_command = False
+
+    def published(self, ns: int, now: float) -> None:
+        """The sample stamped ``ns`` (ns) was sent at ``now`` (s)."""
+        with self._lock:
+            self._sent[ns] = now
+            if len(self._sent) > 256:
+                del self._sent[next(iter(self._sent))]
+            self._newest_ns = ns
+
+    def newest_ns(self) -> int | None:
+        """The stamp (ns) of the newest sample published, None before the first."""
+        with self._lock:
+            return self._newest_ns
+
+    def answered(self, ns: int, now: float) -> None:
+        """A command answering the sample stamped ``ns`` arrived at ``now`` (s): its latency."""
+        with self._lock:
+            sent = self._sent.pop(ns, None)
+        if sent is not None:
+            self.latency_s.append(now - sent)
+
+    def ticked(self, now: float) -> None:
+        """A real-time tick began at ``now`` (s)."""
+        self.tick_s.append(now)
+
+    def decided(self, applied_ns: int | None, expected_ns: int) -> None:
+        """A real-time decision applied the command answering ``applied_ns`` (None: 0 V by the
+        watchdog); on time, it answers ``expected_ns``."""
+        c = self.counts
+        if applied_ns is not None:
+            if applied_ns != expected_ns:
+                c["late"] += 1
+            self._had_command = True
+            c["stale_in_control"] += self._stale_pending
+            self._stale_pending = 0
+        else:
+            self._stale_pending += self._had_command
+
+    def timing(self) -> dict:
+        """``rate_hz`` and ``jitter_us`` (|tick interval - period|) over the ticks, ``latency_us``
+        (sample published -> its command received); each present only once measured."""
+        out: dict = {}
+        if len(self.tick_s) > 2:
+            ticks = np.asarray(self.tick_s)
+            out["rate_hz"] = (len(ticks) - 1) / (ticks[-1] - ticks[0])
+            out["jitter_us"] = _percentiles(np.abs(np.diff(ticks) - self.dt) * 1e6)
+        if self.latency_s:
+            out["latency_us"] = _percentiles(np.asarray(self.latency_s) * 1e6)
+        return out
+
+
+def _percentiles(v: np.ndarray) -> dict[str, float]:
+    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "max": float(v.max())}

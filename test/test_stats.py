@@ -1,0 +1,46 @@
+"""The simulator's loop statistics, without ROS."""
+
+import pytest
+
+from fjm_plant_sim.stats import LoopStats
+
+
+def test_latency_is_from_a_sample_sent_to_the_command_answering_it_once():
+    s = LoopStats(1e-3)
+    assert s.newest_ns() is None and s.timing() == {}
+    s.published(5, 1.0)
+    s.published(6, 1.001)
+    assert s.newest_ns() == 6
+    s.answered(5, 1.0004)
+    s.answered(5, 1.0009)
+    s.answered(99, 2.0)
+    assert list(s.latency_s) == [pytest.approx(4e-4)]
+    assert s.timing()["latency_us"]["max"] == pytest.approx(400.0)
+
+
+def test_only_the_256_newest_sent_times_are_kept():
+    s = LoopStats(1e-3)
+    for ns in range(300):
+        s.published(ns, float(ns))
+    s.answered(10, 1000.0)
+    s.answered(299, 300.0)
+    assert list(s.latency_s) == [1.0]
+
+
+def test_late_and_stale_count_the_commands_the_decisions_applied():
+    s = LoopStats(1e-3)
+    s.decided(None, 0)
+    s.decided(3, 3)
+    s.decided(None, 4)
+    s.decided(None, 5)
+    s.decided(4, 6)
+    assert s.counts == {"samples": 0, "stale_in_control": 2, "late": 1, "lockstep_timeouts": 0}
+
+
+def test_rate_and_jitter_come_from_the_tick_times():
+    s = LoopStats(1e-3)
+    for t in (0.0, 1e-3, 2.5e-3, 3.5e-3):
+        s.ticked(t)
+    t = s.timing()
+    assert t["rate_hz"] == pytest.approx(3 / 3.5e-3)
+    assert t["jitter_us"]["max"] == pytest.approx(500.0) and t["jitter_us"]["p50"] == pytest.approx(0.0, abs=1e-6)
