@@ -94,7 +94,7 @@ export ROS_DOMAIN_ID=${FJM_CHECK_DOMAIN_ID:-$((1 + $$ % 101))} ROS_AUTOMATIC_DIS
 export FJM_CHECK_NODE=plant_sim_colcon_check_$$
 site=$P/lib/$("$PY" -c 'import sys; print("python%d.%d" % sys.version_info[:2])')/site-packages
 check "the installed copy is the one imported (fjm_plant_sim from install/, not the repo)" \
-    test "$("$PY" -c 'import fjm_plant_sim.nodes.plant_sim as m; print(m.__file__)')" = "$site/fjm_plant_sim/plant_sim.py"
+    test "$("$PY" -c 'import fjm_plant_sim.nodes.plant_sim as m; print(m.__file__)')" = "$site/fjm_plant_sim/nodes/plant_sim.py"
 
 "$P/lib/$PKG/plant_sim" --ros-args -r "__node:=$FJM_CHECK_NODE" > "$WS/plant_sim.log" 2>&1 &
 SIM_PID=$!
