@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from fjm_control.io.bag import read_bag
-from fjm_control.tools.report import analyse, model_modes
+from fjm_control.offline.evaluation import reference_modes
+from fjm_control.tools.report import analyse
 from fjm_control.tools.reproduce import run_all
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, VOLTAGE_CMD
 
@@ -150,7 +151,7 @@ def test_a_recorded_lockstep_run_reports_the_metrics_of_fjm_reproduce(lockstep_b
     summary = result["run"]["bag"]
     assert summary["joint_states_missing"] == 0, summary
     r = read_bag(bag)
-    got = analyse(r, model_modes(1e-3))["schemes"]["pd_flc_flc"]
+    got = analyse(r, reference_modes(1e-3))["schemes"]["pd_flc_flc"]
     _, want = run_all(duration=5.0)
     want = want["pd_flc_flc"]
     for k in METRIC_KEYS:

@@ -17,12 +17,15 @@ Conventions (chosen against Table IV; docs/reproduction.md has the numbers):
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from typing import Sequence
 
 import numpy as np
 
 from fjm_control.offline import metrics
+from fjm_control.offline.closed_loop import simulate
 
 SETTLING_BAND = 0.05
 PSD_WINDOW = "boxcar"
@@ -70,3 +73,21 @@ def scheme_metrics(t: np.ndarray, theta_rad: np.ndarray, alpha_rad: np.ndarray,
         "max_abs_deflection_deg": _num(metrics.max_abs(np.degrees(alpha_rad))),
         "modes": [{"freq_hz": _num(m.freq_hz), "magnitude_db": _num(m.magnitude_db)} for m in modes],
     }
+
+
+@functools.lru_cache(maxsize=8)
+def _reference_metrics(dt: float, duration: float, delay: int) -> dict:
+    r = simulate("pd_flc", duration=duration, dt=dt, delay=delay)
+    return scheme_metrics(r.t, r.theta, r.alpha)
+
+
+def reference_metrics(dt: float = 1e-3, duration: float = 5.0, delay: int = 0) -> dict:
+    """Metrics of the offline PD-FLC run (paper profile, 50 deg step; ``dt``, ``duration`` in s,
+    ``delay`` in samples): the run whose modes every other scheme is read at."""
+    return copy.deepcopy(_reference_metrics(float(dt), float(duration), int(delay)))
+
+
+def reference_modes(dt: float = 1e-3, duration: float = 5.0, delay: int = 0) -> list[float]:
+    """Mode frequencies (Hz, NaN where none) of :func:`reference_metrics`."""
+    return [m["freq_hz"] if m["freq_hz"] is not None else math.nan
+            for m in reference_metrics(dt, duration, delay)["modes"]]

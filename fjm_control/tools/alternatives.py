@@ -19,7 +19,7 @@ from fjm_control.offline import metrics
 from fjm_control.offline.calibrated import NC_FLC_ALTERNATIVES, NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, ShaperConfig, simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, PDFLCConfig
-from fjm_control.offline.evaluation import PSD_WINDOW, SETTLING_BAND, modes_of, scheme_metrics
+from fjm_control.offline.evaluation import PSD_WINDOW, SETTLING_BAND, modes_of, reference_modes, scheme_metrics
 
 HEAD = "| variant | rise (s) | settling 5 % (s) | settling 2 % (s) | overshoot (%) | max abs alpha (deg) | modes (Hz @ dB) |"
 RULE = "|---|---|---|---|---|---|---|"
@@ -35,11 +35,6 @@ def _row(label: str, run, ref_freqs=None) -> str:
     modes = ", ".join(f"{_f(x['freq_hz'], '.2f')} @ {_f(x['magnitude_db'], '.1f')}" for x in m["modes"])
     return (f"| {label} | {_f(m['rise_time_s'])} | {_f(m['settling_time_s'])} | {_f(s2)} | "
             f"{_f(m['overshoot_pct'], '.2f')} | {_f(m['max_abs_deflection_deg'], '.2f')} | {modes} |")
-
-
-def _ref_freqs() -> list[float]:
-    run = simulate("pd_flc")
-    return [x["freq_hz"] for x in scheme_metrics(run.t, run.theta, run.alpha)["modes"]]
 
 
 def tables() -> str:
@@ -63,7 +58,7 @@ def tables() -> str:
         _row("backward difference of e (chosen)", simulate("pd_flc")),
         _row("-theta_dot measured", simulate("pd_flc", pd=PDFLCConfig(rate="measured"))),
     ])
-    ref = _ref_freqs()
+    ref = reference_modes()
     wn0, z0 = paper_prof.params.deflection_mode()
     section("ZVDD design point, PD-FLC-IS (modes read at PD-FLC's)", [
         _row(f"closed-loop mode {SHAPER_CALIBRATED.wn / (2 * math.pi):.2f} Hz, zeta "

@@ -58,7 +58,7 @@ from scipy.optimize import differential_evolution, minimize
 from fjm_control.core import paper
 from fjm_control.offline.closed_loop import ShaperConfig, simulate
 from fjm_control.core.controllers import NCFLCConfig
-from fjm_control.offline.evaluation import scheme_metrics
+from fjm_control.offline.evaluation import reference_metrics, reference_modes, scheme_metrics
 
 FAMILIES: tuple[tuple[float, str], ...] = ((1.0, "measured"), (1.0, "difference"),
                                            (-1.0, "measured"), (-1.0, "difference"))
@@ -69,11 +69,6 @@ MODE1_MARGIN_DB = 1.0
 
 MODE1_SCALE_DB = 3.0
 """``targets`` objective: mode-1 exceedance is measured in units of this many dB."""
-
-
-def _reference() -> dict:
-    run = simulate("pd_flc")
-    return scheme_metrics(run.t, run.theta, run.alpha)
 
 
 def _values(m: dict | None) -> list[float] | None:
@@ -179,7 +174,7 @@ def nc_metrics(cfg: NCFLCConfig | None, ref: dict, duration: float = 5.0) -> dic
     run = simulate("pd_flc_flc", nc=cfg, duration=duration)
     if not np.all(np.isfinite(run.x)) or np.abs(run.x[:, 0]).max() > 10.0:
         return None
-    return scheme_metrics(run.t, run.theta, run.alpha, [x["freq_hz"] for x in ref["modes"]])
+    return scheme_metrics(run.t, run.theta, run.alpha, reference_modes())
 
 
 def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_iters: int = 20,
@@ -189,7 +184,7 @@ def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_
     """Differential evolution per (sign, rate) family, then Nelder-Mead from the best (docstring)."""
     if objective not in ("targets", "paper"):
         raise ValueError(f"objective must be 'targets' or 'paper', got {objective!r}")
-    ref = _reference()
+    ref = reference_metrics()
 
     def obj(m: dict | None) -> float:
         if m is None:
@@ -231,14 +226,14 @@ def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_
 
 def _evaluate_shaper(wn: float, zeta: float, ref: dict, duration: float) -> tuple[float, dict]:
     run = simulate("pd_flc_is", shaper=ShaperConfig(wn=wn, zeta=zeta), duration=duration)
-    m = scheme_metrics(run.t, run.theta, run.alpha, [x["freq_hz"] for x in ref["modes"]])
+    m = scheme_metrics(run.t, run.theta, run.alpha, reference_modes())
     return score(m, "pd_flc_is", ref), m
 
 
 def search_shaper(freqs_hz: np.ndarray, zetas: np.ndarray, duration: float = 5.0,
                   log: Callable[[str], None] = print) -> tuple[ShaperConfig, dict, float, list[dict]]:
     """Grid over (f_n, zeta) plus the open-loop and closed-loop mode candidates."""
-    ref = _reference()
+    ref = reference_metrics()
     rows = []
     for fn in freqs_hz:
         for z in zetas:

@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 from fjm_control.io.bag import BagError, BagRun, read_bag
-from fjm_control.offline.evaluation import deflection_psd, scheme_metrics
+from fjm_control.offline.evaluation import deflection_psd, reference_modes, scheme_metrics
 
 MIN_WINDOW_SAMPLES = 50
 """A step followed by fewer samples than this is reported without metrics."""
@@ -62,15 +62,6 @@ def steps_of(run: BagRun) -> list[Step]:
         end = changes[i + 1][0] if i + 1 < len(changes) else int(st[-1]) + 1
         out.append(Step(ns, a, b, end))
     return out
-
-
-def model_modes(dt: float) -> list[float]:
-    """Deflection modes (Hz) of the offline PD-FLC run on the paper profile."""
-    from fjm_control.offline.closed_loop import simulate
-
-    r = simulate("pd_flc", dt=dt)
-    m = scheme_metrics(r.t, r.theta, r.alpha)
-    return [x["freq_hz"] if x["freq_hz"] is not None else math.nan for x in m["modes"]]
 
 
 def analyse(run: BagRun, modes_at: list[float] | None = None) -> dict:
@@ -202,7 +193,7 @@ def parse_modes(text: str | None, dt: float) -> list[float] | None:
     if text is None:
         return None
     if text == "model":
-        return model_modes(dt)
+        return reference_modes(dt)
     try:
         vals = [float(v) for v in text.split(",")]
     except ValueError:

@@ -14,7 +14,7 @@ from fjm_control.core import paper
 from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, Run, ShaperConfig, simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLCConfig
-from fjm_control.offline.evaluation import deflection_psd, scheme_metrics
+from fjm_control.offline.evaluation import deflection_psd, reference_metrics, reference_modes, scheme_metrics
 
 LABELS = {"pd_flc": "PD-FLC", "pd_flc_flc": "PD-FLC-FLC", "pd_flc_is": "PD-FLC-IS"}
 
@@ -32,9 +32,8 @@ def run_all(nc_config: str = "calibrated", duration: float = 5.0, dt: float = 1e
                     step_deg=paper.STEP_DEG)
         for s in SCHEMES
     }
-    ref = scheme_metrics(runs["pd_flc"].t, runs["pd_flc"].theta, runs["pd_flc"].alpha)
-    ref_freqs = [m["freq_hz"] if m["freq_hz"] is not None else math.nan for m in ref["modes"]]
-    out = {"pd_flc": ref}
+    out = {"pd_flc": reference_metrics(dt, duration, delay)}
+    ref_freqs = reference_modes(dt, duration, delay)
     for s in SCHEMES[1:]:
         out[s] = scheme_metrics(runs[s].t, runs[s].theta, runs[s].alpha, ref_freqs)
     return runs, out

@@ -425,14 +425,9 @@ def _step_time_ns(rec: Recording) -> int | None:
 
 
 def _metrics(scheme: str, t: np.ndarray, x: np.ndarray, dt: float) -> dict:
-    from fjm_control.offline.closed_loop import simulate
-    from fjm_control.offline.evaluation import scheme_metrics
+    from fjm_control.offline.evaluation import reference_modes, scheme_metrics
 
-    ref_freqs = None
-    if scheme != "pd_flc":
-        r = simulate("pd_flc", dt=dt)
-        ref = scheme_metrics(r.t, r.theta, r.alpha)
-        ref_freqs = [m["freq_hz"] if m["freq_hz"] is not None else math.nan for m in ref["modes"]]
+    ref_freqs = reference_modes(dt) if scheme != "pd_flc" else None
     return scheme_metrics(t, x[:, 0], x[:, 1], ref_freqs)
 
 
