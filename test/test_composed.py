@@ -19,7 +19,7 @@ from rosgraph import env_for, new_domain
 def test_composed_lockstep_equals_the_offline_loop(scheme, tmp_path, monkeypatch):
     for k, v in env_for(new_domain(), tmp_path).items():
         monkeypatch.setenv(k, v)
-    res = fjm_run.run(scheme, 2.0, True, None, tmp_path, log=lambda s: None, composed=True)
+    res = fjm_run.run(fjm_run.RunSpec(scheme, 2.0, True, out=tmp_path, composed=True), log=lambda s: None)
     rec = np.load(tmp_path / f"{scheme}.npz")
     k = rec["stamp_ns"] // 1_000_000
     assert k.tolist() == list(range(2001))

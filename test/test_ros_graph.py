@@ -22,7 +22,7 @@ def offline(scheme, delay, duration=5.0):
 
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_lockstep_run_equals_the_offline_loop(scheme, domain, tmp_path):
-    res = fjm_run.run(scheme, 5.0, True, None, tmp_path, log=lambda s: None)
+    res = fjm_run.run(fjm_run.RunSpec(scheme, 5.0, True, out=tmp_path), log=lambda s: None)
     rec = np.load(tmp_path / f"{scheme}.npz")
     k = rec["stamp_ns"] // 1_000_000
     assert k.tolist() == list(range(5001))
@@ -57,7 +57,7 @@ commands late in one run, a broken loop fails every run. Up to three reruns tell
 @WALL_CLOCK
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_realtime_run_agrees_with_the_offline_loop_with_one_sample_delay(scheme, domain, tmp_path):
-    res = fjm_run.run(scheme, 5.0, False, None, tmp_path, log=lambda s: None, rate_hz=RATE_HZ)
+    res = fjm_run.run(fjm_run.RunSpec(scheme, 5.0, out=tmp_path, rate_hz=RATE_HZ), log=lambda s: None)
     got = res["schemes"][scheme]
     ref = simulate(scheme, nc=NC_FLC_CALIBRATED, shaper=SHAPER_CALIBRATED, delay=1, dt=1.0 / RATE_HZ)
     want = scheme_metrics(ref.t, ref.theta, ref.alpha)
@@ -70,7 +70,7 @@ def test_mixer_drops_an_input_that_never_speaks(domain, tmp_path):
     params = tmp_path / "ghost.yaml"
     text = fjm_run.config_file("pd_flc").read_text().replace("inputs: [pd_flc]", "inputs: [pd_flc, ghost]")
     params.write_text(text)
-    res = fjm_run.run("pd_flc", 2.0, False, params, tmp_path, log=lambda s: None)
+    res = fjm_run.run(fjm_run.RunSpec("pd_flc", 2.0, params=params, out=tmp_path), log=lambda s: None)
     got = res["schemes"]["pd_flc"]
     ref = offline("pd_flc", delay=1, duration=2.0)
     want = scheme_metrics(ref.t, ref.theta, ref.alpha)
@@ -216,4 +216,4 @@ def test_the_transport_choice_reaches_the_nodes_environment_and_nothing_else(mon
     assert fjm_run.ros_env()["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM"
     assert fjm_run.ros_env("udp")["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
     with pytest.raises(ValueError, match="transport must be one of udp, shm"):
-        fjm_run.run("pd_flc", 1.0, False, None, None, transport="tcp")
+        fjm_run.RunSpec("pd_flc", 1.0, transport="tcp")

@@ -105,7 +105,7 @@ VARIANTS: dict[str, dict] = {
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
 }
-"""Live-graph configurations measured side by side (``fjm run`` keyword arguments)."""
+"""Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields)."""
 RATES_HZ = (1000.0, 2000.0, 5000.0)
 IDLE_READERS = (1, 2, 4)
 
@@ -269,7 +269,7 @@ def _live(duration: float, plant_params: dict | None = None, **kw) -> dict:
     import pathlib
     import tempfile
 
-    from fjm_control.tools.run import run as run_graph
+    from fjm_control.tools.run import RunSpec, run as run_graph
 
     with tempfile.TemporaryDirectory(prefix="fjm_bench_") as tmp:
         if plant_params:
@@ -277,7 +277,7 @@ def _live(duration: float, plant_params: dict | None = None, **kw) -> dict:
             f.write_text("plant_sim:\n  ros__parameters:\n" +
                          "".join(f"    {k}: {v}\n" for k, v in plant_params.items()))
             kw["extra_params"] = (f,)
-        return graph_figures(run_graph(GRAPH_SCHEME, duration, False, None, None, log=lambda s: None, **kw))
+        return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
 
 
 def bench_graph(cfg: Settings) -> dict:

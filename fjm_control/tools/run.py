@@ -23,7 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -90,46 +90,104 @@ def command(node: str) -> list[str]:
     return [sys.executable, "-m", EXECUTABLES[node].module]
 
 
-def node_args(node: str, scheme: str, params: pathlib.Path, lockstep: bool, duration: float,
-              logdir: pathlib.Path, rate_hz: float | None = None, bag: pathlib.Path | None = None,
-              storage: str = "mcap", extra_params: tuple[pathlib.Path, ...] = ()) -> list[str]:
-    args = ["--ros-args", "--params-file", str(params)]
-    for extra in extra_params:
+@dataclass(frozen=True)
+class RunSpec:
+    """One ``fjm run``: what to start and how; checked on construction (ValueError, or
+    FileNotFoundError when the scheme has no parameter file).
+
+    ``duration`` (s) of response after the step; ``params``: the scheme's parameter file unless
+    given (resolved here); ``rate_hz`` overrides the file's sample rate (default 1000 Hz); ``bag``
+    also records every topic with the ``recorder`` node into that (new) rosbag2 directory;
+    ``composed`` runs the scheme's nodes in one process (the ``composed`` entry point);
+    ``idle_readers`` adds that many processes that only subscribe to the joint states;
+    ``extra_params`` are parameter files applied over the scheme's (later ones win);
+    ``realtime`` asks for SCHED_FIFO and locked memory in every node (``rt_priority`` of
+    :data:`fjm_control.core.graph.EXECUTABLES`), ``gc_mode`` (``freeze``/``off``) sets their garbage
+    collector (``fjm_control/ros/realtime.py``); ``pin`` (with ``realtime``) puts the plant alone on
+    the last CPU and every other node on the rest; ``plant="external"`` starts no plant: the
+    controllers run against whatever already publishes the joint states (``fjm_driver`` on a rig, a
+    third-party driver); ``transport``: see :data:`TRANSPORTS`."""
+
+    scheme: str
+    duration: float
+    lockstep: bool = False
+    params: pathlib.Path | None = None
+    out: pathlib.Path | None = None
+    rate_hz: float | None = None
+    bag: pathlib.Path | None = None
+    storage: str = "mcap"
+    composed: bool = False
+    idle_readers: int = 0
+    extra_params: tuple[pathlib.Path, ...] = ()
+    realtime: bool = False
+    gc_mode: str | None = None
+    plant: str = "plant_sim"
+    pin: bool = False
+    transport: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"unknown scheme {self.scheme!r}; known: {', '.join(SCHEMES)}")
+        if not (0.0 < self.duration < 1e6):
+            raise ValueError(f"duration must be > 0 s, got {self.duration!r}")
+        object.__setattr__(self, "params", self.params if self.params is not None else config_file(self.scheme))
+        if not self.params.exists():
+            raise ValueError(f"parameter file {self.params} does not exist")
+        object.__setattr__(self, "extra_params", tuple(self.extra_params))
+        for extra in self.extra_params:
+            if not pathlib.Path(extra).exists():
+                raise ValueError(f"parameter file {extra} does not exist")
+        if self.plant not in PLANTS:
+            raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
+        if self.plant == "external" and self.lockstep:
+            raise ValueError("--lockstep needs the simulator (plant_sim): an external driver runs in real time")
+        if self.bag is not None and self.bag.exists():
+            raise ValueError(f"bag {self.bag} exists already; a bag is never overwritten")
+        if self.storage not in ("mcap", "sqlite3"):
+            raise ValueError(f"storage must be mcap or sqlite3, got {self.storage!r}")
+        if self.transport is not None and self.transport not in TRANSPORTS:
+            raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, got {self.transport!r}")
+        if self.rate_hz is not None and not (1.0 <= self.rate_hz <= 20000.0):
+            raise ValueError(f"rate must be in [1, 20000] Hz, got {self.rate_hz!r}")
+
+
+def node_args(node: str, spec: RunSpec, logdir: pathlib.Path) -> list[str]:
+    """Arguments of ``node``'s entry point; the recorder reads no ``extra_params``."""
+    args = ["--ros-args", "--params-file", str(spec.params)]
+    for extra in spec.extra_params if node != "recorder" else ():
         args += ["--params-file", str(extra)]
-    for k, v in node_sets(node, scheme, lockstep, duration, logdir, rate_hz, bag, storage).items():
+    for k, v in node_sets(node, spec, logdir).items():
         args += ["-p", f"{k}:={v}"]
     return args
 
 
-def composed_args(scheme: str, params: pathlib.Path, lockstep: bool, duration: float,
-                  logdir: pathlib.Path, rate_hz: float | None = None,
-                  extra_params: tuple[pathlib.Path, ...] = (), nodes: tuple[str, ...] | None = None) -> list[str]:
-    """Arguments of the ``composed`` entry point: each node's settings prefixed with its name."""
-    nodes = nodes if nodes is not None else SCHEME_NODES[scheme]
-    args = ["--scheme", scheme, "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(params)]
-    for extra in extra_params:
+def composed_args(spec: RunSpec, logdir: pathlib.Path, nodes: tuple[str, ...] | None = None) -> list[str]:
+    """Arguments of the ``composed`` entry point: each node's settings prefixed with its name
+    (the plant waits for no bag recorder)."""
+    nodes = nodes if nodes is not None else SCHEME_NODES[spec.scheme]
+    args = ["--scheme", spec.scheme, "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(spec.params)]
+    for extra in spec.extra_params:
         args += ["--params-file", str(extra)]
+    unrecorded = replace(spec, bag=None, storage="mcap")
     for node in nodes:
-        for k, v in node_sets(node, scheme, lockstep, duration, logdir, rate_hz).items():
+        for k, v in node_sets(node, unrecorded, logdir).items():
             args += ["-p", f"{node}:{k}:={v}"]
     return args
 
 
-def node_sets(node: str, scheme: str, lockstep: bool, duration: float, logdir: pathlib.Path,
-              rate_hz: float | None = None, bag: pathlib.Path | None = None,
-              storage: str = "mcap") -> dict[str, str]:
+def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
     """Parameters ``fjm run`` sets on ``node`` over its parameter file."""
     sets: dict[str, str] = {}
     if node == "recorder":
-        sets |= {"output": str(bag), "storage": storage}
-    if rate_hz is not None and node in ("plant_sim", *SAMPLE_READERS):
-        sets["rate_hz"] = repr(float(rate_hz))
+        sets |= {"output": str(spec.bag), "storage": spec.storage}
+    if spec.rate_hz is not None and node in ("plant_sim", *SAMPLE_READERS):
+        sets["rate_hz"] = repr(float(spec.rate_hz))
     if node == "plant_sim":
-        sets["wait_for_subscribers"] = str(sample_readers(scheme) + 2 + (bag is not None))
+        sets["wait_for_subscribers"] = str(sample_readers(spec.scheme) + 2 + (spec.bag is not None))
         sets["stats_file"] = str(logdir / "plant_stats.json")
-    if lockstep:
+    if spec.lockstep:
         if node == "plant_sim":
-            sets |= {"lockstep": "true", "duration": repr(float(duration))}
+            sets |= {"lockstep": "true", "duration": repr(float(spec.duration))}
         else:
             sets["use_sim_time"] = "true"
         if node == "mixer":
@@ -245,56 +303,20 @@ def ros_env(transport: str | None = None) -> dict[str, str]:
     return env
 
 
-def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | None,
-        out: pathlib.Path | None, log=print, rate_hz: float | None = None,
-        bag: pathlib.Path | None = None, storage: str = "mcap", composed: bool = False,
-        idle_readers: int = 0, extra_params: tuple[pathlib.Path, ...] = (), realtime: bool = False,
-        gc_mode: str | None = None, plant: str = "plant_sim", pin: bool = False,
-        transport: str | None = None) -> dict:
-    """Run one scheme and return ``{"schemes": {scheme: metrics}, "run": {...}}``.
-
-    ``rate_hz`` overrides the parameter file's sample rate (default 1000 Hz); ``bag`` also
-    records every topic with the ``recorder`` node into that (new) rosbag2 directory;
-    ``composed`` runs the scheme's nodes in one process (the ``composed`` entry point);
-    ``idle_readers`` adds that many processes that only subscribe to the joint states;
-    ``extra_params`` are parameter files applied over the scheme's (later ones win);
-    ``realtime`` asks for SCHED_FIFO and locked memory in every node (``rt_priority`` of :data:`fjm_control.core.graph.EXECUTABLES`),
-    ``gc_mode`` (``freeze``/``off``) sets their garbage collector (``fjm_control/ros/realtime.py``);
-    ``pin`` (with ``realtime``) puts the plant alone on the last CPU and every other node on the
-    rest; ``plant="external"`` starts no plant: the controllers run against whatever already publishes
-    the joint states (``fjm_driver`` on a rig, a third-party driver); ``transport``: see
-    :data:`TRANSPORTS`."""
-    if scheme not in SCHEMES:
-        raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
-    if not (0.0 < duration < 1e6):
-        raise ValueError(f"duration must be > 0 s, got {duration!r}")
-    params = params if params is not None else config_file(scheme)
-    if not params.exists():
-        raise ValueError(f"parameter file {params} does not exist")
-    for extra in extra_params:
-        if not pathlib.Path(extra).exists():
-            raise ValueError(f"parameter file {extra} does not exist")
-    if plant not in PLANTS:
-        raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {plant!r}")
-    if plant == "external" and lockstep:
-        raise ValueError("--lockstep needs the simulator (plant_sim): an external driver runs in real time")
-    if bag is not None and bag.exists():
-        raise ValueError(f"bag {bag} exists already; a bag is never overwritten")
-    if storage not in ("mcap", "sqlite3"):
-        raise ValueError(f"storage must be mcap or sqlite3, got {storage!r}")
-    if transport is not None and transport not in TRANSPORTS:
-        raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, got {transport!r}")
+def run(spec: RunSpec, log=print) -> dict:
+    """Run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log`` takes
+    the progress lines."""
+    scheme, duration, lockstep, out, bag = spec.scheme, spec.duration, spec.lockstep, spec.out, spec.bag
+    idle_readers, plant = spec.idle_readers, spec.plant
     logdir = out / "logs" if out is not None else pathlib.Path(tempfile.mkdtemp(prefix="fjm_run_"))
     logdir.mkdir(parents=True, exist_ok=True)
-    env = ros_env(transport)
+    env = ros_env(spec.transport)
     env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
                                            TRANSPORT_ENV) if k in env})
     rec = Recording()
     procs: dict[str, subprocess.Popen] = {}
-    if rate_hz is not None and not (1.0 <= rate_hz <= 20000.0):
-        raise ValueError(f"rate must be in [1, 20000] Hz, got {rate_hz!r}")
-    rate = rate_hz if rate_hz is not None else 1000.0
+    rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
     n_expected = int(round(duration * rate)) + 1
 
     warm: dict[str, object] = {}
@@ -308,28 +330,24 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
         if procs:
             return
         names = tuple(n for n in SCHEME_NODES[scheme] if plant == "plant_sim" or n != "plant_sim")
-        launches = {name: command(name) + node_args(name, scheme, params, lockstep, duration, logdir,
-                                                    rate_hz, bag, storage, extra_params)
-                    for name in names}
-        if composed:
-            launches = {"composed": command("composed") + composed_args(scheme, params, lockstep, duration,
-                                                                        logdir, rate_hz, extra_params, names)}
+        launches = {name: command(name) + node_args(name, spec, logdir) for name in names}
+        if spec.composed:
+            launches = {"composed": command("composed") + composed_args(spec, logdir, names)}
         if bag is not None:
-            launches["recorder"] = command("recorder") + node_args("recorder", scheme, params, lockstep,
-                                                                   duration, logdir, rate_hz, bag, storage)
+            launches["recorder"] = command("recorder") + node_args("recorder", spec, logdir)
         for i in range(idle_readers):
             launches[f"idle_reader_{i}"] = [sys.executable, "-c", IDLE_READER]
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
             penv = dict(env)
-            if realtime and not name.startswith("idle_reader"):
+            if spec.realtime and not name.startswith("idle_reader"):
                 penv[REALTIME_ENV] = str(EXECUTABLES[name].rt_priority)
                 ncpu = os.cpu_count() or 1
-                if pin and ncpu > 1:
+                if spec.pin and ncpu > 1:
                     cpus = [ncpu - 1] if name == "plant_sim" else list(range(ncpu - 1))
                     penv[REALTIME_ENV] += ":" + ",".join(map(str, cpus))
-            if gc_mode is not None:
-                penv[GC_ENV] = gc_mode
+            if spec.gc_mode is not None:
+                penv[GC_ENV] = spec.gc_mode
             procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
                                            start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
@@ -459,9 +477,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     log = (lambda s: print(s, file=sys.stderr)) if a.json else print
     try:
-        result = run(a.scheme, a.duration, a.lockstep, a.params, a.out, log, a.rate, a.bag, a.storage,
-                     a.composed, extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
-                     transport=a.transport)
+        spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
+                       extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
+                       transport=a.transport)
+        result = run(spec, log)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2

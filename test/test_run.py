@@ -1,0 +1,47 @@
+from __future__ import annotations
+
+import pathlib
+
+import pytest
+
+from fjm_control.tools.run import RunSpec, composed_args, config_file, main, node_args
+
+
+def test_the_spec_resolves_the_schemes_parameter_file():
+    assert RunSpec("pd_flc", 1.0).params == config_file("pd_flc")
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"scheme": "pid"}, "unknown scheme 'pid'; known: pd_flc, pd_flc_flc, pd_flc_is"),
+    ({"duration": 0.0}, "duration must be > 0 s, got 0.0"),
+    ({"params": pathlib.Path("/nonexistent.yaml")}, "parameter file /nonexistent.yaml does not exist"),
+    ({"extra_params": (pathlib.Path("/nonexistent.yaml"),)}, "parameter file /nonexistent.yaml does not exist"),
+    ({"plant": "rig"}, "plant must be one of plant_sim, external, got 'rig'"),
+    ({"plant": "external", "lockstep": True}, "--lockstep needs the simulator"),
+    ({"storage": "zip"}, "storage must be mcap or sqlite3, got 'zip'"),
+    ({"transport": "tcp"}, "transport must be one of udp, shm, got 'tcp'"),
+    ({"rate_hz": 0.5}, r"rate must be in \[1, 20000\] Hz, got 0.5"),
+])
+def test_the_spec_refuses_what_run_cannot_do(kw, message):
+    with pytest.raises(ValueError, match=message):
+        RunSpec(**({"scheme": "pd_flc", "duration": 1.0} | kw))
+
+
+def test_the_spec_never_overwrites_a_bag(tmp_path):
+    with pytest.raises(ValueError, match="exists already; a bag is never overwritten"):
+        RunSpec("pd_flc", 1.0, bag=tmp_path)
+
+
+def test_an_invalid_spec_is_exit_code_2(capsys):
+    assert main(["--rate", "0"]) == 2
+    assert capsys.readouterr().err == "fjm run: rate must be in [1, 20000] Hz, got 0.0\n"
+
+
+def test_the_recorder_reads_no_extra_parameter_files_and_composed_plants_wait_for_no_recorder(tmp_path):
+    extra = tmp_path / "x.yaml"
+    extra.write_text("")
+    spec = RunSpec("pd_flc", 1.0, bag=tmp_path / "bag", extra_params=(extra,))
+    assert str(extra) in node_args("plant_sim", spec, tmp_path)
+    assert str(extra) not in node_args("recorder", spec, tmp_path)
+    assert "wait_for_subscribers:=4" in node_args("plant_sim", spec, tmp_path)
+    assert "plant_sim:wait_for_subscribers:=3" in composed_args(spec, tmp_path)
