@@ -26,6 +26,7 @@ import numpy as np
 
 from fjm_control.offline import metrics
 from fjm_control.offline.closed_loop import simulate
+from fjm_control.offline.numbers import json_number
 
 SETTLING_BAND = 0.05
 PSD_WINDOW = "boxcar"
@@ -53,11 +54,6 @@ def modes_of(f: np.ndarray, p_db: np.ndarray,
     )
 
 
-def _num(v: float) -> float | None:
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
 def scheme_metrics(t: np.ndarray, theta_rad: np.ndarray, alpha_rad: np.ndarray,
                    ref_freqs: Sequence[float] | None = None) -> dict:
     """Table IV metrics of one step response; non-finite values become None (JSON null)."""
@@ -67,11 +63,11 @@ def scheme_metrics(t: np.ndarray, theta_rad: np.ndarray, alpha_rad: np.ndarray,
     f, p_db = deflection_psd(t, np.asarray(alpha_rad, dtype=float))
     modes = modes_of(f, p_db, ref_freqs)
     return {
-        "rise_time_s": _num(info.rise_time_s),
-        "settling_time_s": _num(info.settling_time_s),
-        "overshoot_pct": _num(info.overshoot_pct),
-        "max_abs_deflection_deg": _num(metrics.max_abs(np.degrees(alpha_rad))),
-        "modes": [{"freq_hz": _num(m.freq_hz), "magnitude_db": _num(m.magnitude_db)} for m in modes],
+        "rise_time_s": json_number(info.rise_time_s),
+        "settling_time_s": json_number(info.settling_time_s),
+        "overshoot_pct": json_number(info.overshoot_pct),
+        "max_abs_deflection_deg": json_number(metrics.max_abs(np.degrees(alpha_rad))),
+        "modes": [{"freq_hz": json_number(m.freq_hz), "magnitude_db": json_number(m.magnitude_db)} for m in modes],
     }
 
 

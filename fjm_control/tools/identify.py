@@ -4,7 +4,7 @@ Reads the bag (any rosbag2 bag of the graph), takes the free oscillation of
 the deflection after a step (default: the last step; ``--step N``), estimates
 its natural frequency and damping ratio with uncertainty (PSD peak, least
 squares on the damped oscillation, logarithmic decrement:
-``fjm_control/offline/identify.py``), compares them with what the model predicts for
+``fjm_control/offline/free_oscillation.py``), compares them with what the model predicts for
 the recorded scheme (``--profile``, ``none`` for a plant with no model), ranks
 every shaper of the registry by predicted residual vibration over the
 uncertainty band against its added delay, and with ``--write-params FILE``
@@ -21,7 +21,11 @@ import sys
 
 import numpy as np
 
-from fjm_control.offline import identify
+from fjm_control.io.shaper_params import write_params
+from fjm_control.offline.free_oscillation import ModeEstimate, identify_mode, identify_steps
+from fjm_control.offline.identify_report import report_dict
+from fjm_control.offline.model_mode import model_mode
+from fjm_control.offline.shaper_ranking import ShaperRank, rank_shapers
 from fjm_control.io.bag import BagError, BagRun, read_bag
 from fjm_control.core.shapers import SHAPERS
 
@@ -61,14 +65,14 @@ def arrays(run: BagRun) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 
 def analyse(run: BagRun, profile: str = "paper", step: int | None = None, sigmas: float = 2.0,
-            vtol: float | None = None) -> tuple[dict, identify.ModeEstimate, list[identify.ShaperRank]]:
+            vtol: float | None = None) -> tuple[dict, ModeEstimate, list[ShaperRank]]:
     """The ``--json`` result, the estimate and the ranking."""
     t, theta, alpha, ref = arrays(run)
     try:
         if step is None:
-            est = identify.identify_mode(t, alpha, theta=theta, reference=ref)
+            est = identify_mode(t, alpha, theta=theta, reference=ref)
         else:
-            ests = identify.identify_steps(t, alpha, ref, theta=theta)
+            ests = identify_steps(t, alpha, ref, theta=theta)
             if not -len(ests) <= step < len(ests):
                 raise BagError(f"--step {step}: the bag has {len(ests)} identifiable step(s)")
             est = ests[step]
@@ -80,12 +84,12 @@ def analyse(run: BagRun, profile: str = "paper", step: int | None = None, sigmas
     dt = float(np.median(np.diff(t)))
     if profile != "none":
         try:
-            model = identify.model_mode(profile, run.scheme, dt=dt, delay=delay if delay is not None else 0)
+            model = model_mode(profile, run.scheme, dt=dt, delay=delay if delay is not None else 0)
         except ValueError as exc:
             model_error = str(exc)
     kw = {"sigmas": sigmas} | ({"vtol": vtol} if vtol is not None else {})
-    ranking = identify.rank_shapers(est.wn, est.zeta, est.wn_std, est.zeta_std, **kw)
-    out = identify.report_dict(est, model, ranking)
+    ranking = rank_shapers(est.wn, est.zeta, est.wn_std, est.zeta_std, **kw)
+    out = report_dict(est, model, ranking)
     out |= {"bag": str(run.path), "scheme": run.scheme, "profile": profile,
             "command_delay_samples": delay, "sample_period_s": dt}
     if model_error is not None:
@@ -136,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         out, est, ranking = analyse(read_bag(a.bag), a.profile, a.step, a.sigmas, a.vtol)
         if a.write_params is not None:
             name = ranking[0].name if a.shaper == "best" else a.shaper
-            path = identify.write_params(
+            path = write_params(
                 a.write_params, name, est.wn, est.zeta,
                 comment=f"fjm identify {a.bag}: f = {est.f_hz:.4f} Hz, zeta = {est.zeta:.4f} "
                         f"(wn ± {est.wn_std:.3g} rad/s, zeta ± {est.zeta_std:.3g})")
