@@ -13,6 +13,10 @@ import sys
 import time
 
 BIN = pathlib.Path(sys.executable).parent
+BROKEN = pathlib.Path(__file__).parent / "broken_drivers"
+"""Drivers with one fault each (``FAILS``: the clauses ``fjm check-driver`` must fail), importable."""
+sys.path.insert(0, str(BROKEN))
+BROKEN_DRIVERS = sorted(p.stem for p in BROKEN.glob("*.py") if not p.stem.startswith("_"))
 _DOMAINS = itertools.count(os.getpid() % 82)
 _CLAIMS = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "fjm_test_domains"
 _CLAIMED: list[pathlib.Path] = []

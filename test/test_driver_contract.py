@@ -1,0 +1,146 @@
+"""The driver contract's clauses (fjm_control.offline.driver_contract) against the driver core in
+a loop-back, without ROS: the core conforms, each broken driver fails exactly its clauses."""
+
+import importlib
+import math
+from types import SimpleNamespace
+
+import pytest
+from rosgraph import BROKEN_DRIVERS
+
+from fjm_control.offline import driver_contract as dc
+from fjm_control.ros.common import BadMessage, read_command
+from fjm_plant_sim.device import DriverCore, Guard, SimulatedDevice, SimulatedDeviceConfig
+
+ROS_ONLY = {"best_effort", "slow_rate"}
+"""Faults of the ROS side (QoS, timer) that the loop-back cannot have."""
+ALL_CLAUSES = {"rate", "jitter", "names and lengths", "finite values", "monotonic stamps", "0 V at idle",
+               *dc.MOVING_CLAUSES}
+
+
+class LoopContext(dc.Context):
+    def __init__(self, others=()):
+        self.others = list(others)
+
+    def other_commanders(self):
+        return self.others
+
+
+def loopback(profile="srv02", voltage_limit=10.0, hub_deg=90.0, module=None, latency=0.0004,
+             contract=None, ctx=None):
+    """Run the checker's program against a DriverCore stepping at 1 kHz: a command published on
+    receipt of sample k arrives ``2 latency`` later and acts from the first tick after that."""
+    dt = 1e-3
+    device_cls = getattr(module, "DEVICE", SimulatedDevice)
+    guard_cls = getattr(module, "GUARD", Guard)
+    corrupt = getattr(module, "CORRUPT", None)
+    parse = getattr(module, "PARSE", read_command)
+    device = device_cls(SimulatedDeviceConfig(profile), dt)
+    device.open()
+    hub = math.radians(hub_deg) if hub_deg else None
+    core = DriverCore(device, guard_cls(voltage_limit, 0.005, hub))
+    c = contract or dc.Contract(voltage_limit=voltage_limit, hub_limit=hub, passive_s=1.0)
+    ctx = ctx or LoopContext()
+    gen = dc.program(c, ctx)
+    next(gen)
+    pending, samples, k = [], [], 0
+    while True:
+        t = k * dt
+        for at, cmd in [p for p in pending if p[0] <= t]:
+            name, effort = dc.command_fields(cmd)
+            try:
+                core.command(parse(SimpleNamespace(name=name, effort=effort)), at)
+            except BadMessage:
+                pass
+        pending = [p for p in pending if p[0] > t]
+        state, held = core.sample()
+        fields = (int(round(t * 1e9)), ["hub", "deflection"], list(state[:2]), list(state[2:]), [held, 0.0])
+        if corrupt is not None:
+            fields = corrupt(k, *fields)
+        ns, name, pos, vel, eff = fields
+        s = dc.Sample(ns, int(round((t + latency) * 1e9)), tuple(name), tuple(pos), tuple(vel), tuple(eff))
+        core.actuate(t)
+        try:
+            step = gen.send(s)
+        except StopIteration:
+            break
+        samples.append(dc.Sample(**{**s.__dict__, "phase": step.phase}))
+        if step.command is not None:
+            pending.append((t + 2 * latency, step.command))
+        if step.action == "reset":
+            ctx.reset_result = core.reset()
+        k += 1
+    return dc.evaluate(samples, c, None, ctx.reset_result), samples
+
+
+def statuses(verdicts):
+    return {v.clause: v.status for v in verdicts}
+
+
+def failing(verdicts):
+    return {v.clause for v in verdicts if v.status == "fail"}
+
+
+@pytest.mark.parametrize("profile, limit", [("srv02", 10.0), ("paper", None)])
+def test_the_driver_core_conforms_in_a_loopback(profile, limit):
+    verdicts, samples = loopback(profile, limit)
+    st = statuses(verdicts)
+    assert set(st) == ALL_CLAUSES
+    assert failing(verdicts) == set(), dc.format_report(verdicts, dc.Contract(), profile)
+    assert st["clamp"] == ("pass" if limit else "n/a")
+    assert max(abs(s.theta) for s in samples) > math.radians(90)
+    assert abs(samples[-1].theta) < math.radians(90)
+
+
+@pytest.mark.parametrize("name", sorted(set(BROKEN_DRIVERS) - ROS_ONLY))
+def test_each_broken_driver_fails_exactly_its_clauses_in_a_loopback(name):
+    module = importlib.import_module(name)
+    profile = "paper" if "device.profile:=paper" in module.ARGS else "srv02"
+    limit = 5.0 if "voltage_limit:=5.0" in module.ARGS else 10.0 if profile == "srv02" else None
+    verdicts, _ = loopback(profile, limit, module=module)
+    assert failing(verdicts) == module.FAILS, dc.format_report(verdicts, dc.Contract(), name)
+
+
+def test_late_commands_still_pass_and_a_lagging_watchdog_is_reported():
+    verdicts, _ = loopback(latency=0.0015)
+    assert failing(verdicts) == set(), dc.format_report(verdicts, dc.Contract(), "late")
+    wd = next(v for v in verdicts if v.clause == "watchdog")
+    assert 0.005 < wd.figures["zero_after_s"] <= 0.005 + 0.007
+
+
+def test_a_slow_watchdog_fails():
+    class Slow(Guard):
+        def fresh(self, age):
+            return age <= 0.1
+
+    verdicts, _ = loopback(module=SimpleNamespace(GUARD=Slow))
+    assert failing(verdicts) == {"watchdog"}
+    wd = next(v for v in verdicts if v.clause == "watchdog")
+    assert wd.figures["zero_after_s"] > 0.1
+
+
+def test_a_declared_clamp_the_driver_does_not_have_fails_and_none_declared_is_not_applicable():
+    c = dc.Contract(voltage_limit=4.0, hub_limit=math.radians(90), passive_s=1.0)
+    verdicts, _ = loopback("paper", None, contract=c)
+    assert failing(verdicts) == {"clamp"}
+    verdicts, _ = loopback("paper", None)
+    assert statuses(verdicts)["clamp"] == "n/a"
+    assert statuses(verdicts)["hub limit: trip"] == "pass"
+    verdicts, _ = loopback("srv02", 10.0, hub_deg=0.0,
+                           contract=dc.Contract(voltage_limit=10.0, hub_limit=None, passive_s=1.0))
+    st = statuses(verdicts)
+    assert st["hub limit: trip"] == st["hub limit: latch and reset"] == "n/a"
+
+
+def test_another_command_source_stops_the_program_before_it_moves_anything():
+    with pytest.raises(dc.Refused, match="/mixer"):
+        loopback(ctx=LoopContext(["/mixer"]))
+
+
+def test_passive_mode_moves_nothing():
+    c = dc.Contract(voltage_limit=10.0, hub_limit=math.radians(90), passive_s=1.0, move=False)
+    verdicts, samples = loopback(contract=c)
+    assert {s.phase for s in samples} == {"passive"}
+    st = statuses(verdicts)
+    assert all(st[k] == "n/a" for k in dc.MOVING_CLAUSES)
+    assert all(st[k] == "pass" for k in ALL_CLAUSES - set(dc.MOVING_CLAUSES))
