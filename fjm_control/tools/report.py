@@ -13,7 +13,6 @@ as ``fjm reproduce`` and ``fjm run`` read the other schemes).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import pathlib
@@ -23,45 +22,21 @@ import numpy as np
 
 from fjm_control.io.bag import BagError, BagRun, read_bag
 from fjm_control.offline.evaluation import deflection_psd, reference_modes, scheme_metrics
+from fjm_control.offline.steps import Step, schedule_steps
 
 MIN_WINDOW_SAMPLES = 50
 """A step followed by fewer samples than this is reported without metrics."""
 
 
-@dataclasses.dataclass(frozen=True)
-class Step:
-    """One step of the reference inside the record: stamp (ns), from and to (rad), window end (ns)."""
-
-    stamp_ns: int
-    initial: float
-    final: float
-    end_ns: int
-
-
 def steps_of(run: BagRun) -> list[Step]:
-    """The reference changes that fall inside the recorded joint states.
-
-    A step starts at the first sample whose stamp, in float seconds as the nodes evaluate the
-    schedule (``stamp_ns * 1e-9``), has reached the step time."""
+    """The reference changes that fall inside the recorded joint states (:func:`schedule_steps`)."""
     sch = run.schedule
     st = run.joints.stamp_ns
     if sch is None:
         raise BagError(f"{run.path}: no reference schedule (/fjm/reference) in the bag")
     if len(st) == 0:
         raise BagError(f"{run.path}: no usable joint states (/fjm/joint_states) in the bag")
-    secs = st * 1e-9
-    changes = []
-    prev = sch.initial
-    for t, v in zip(sch.times, sch.values):
-        i = int(np.searchsorted(secs, t, side="left"))
-        if v != prev and i < len(st) and (i > 0 or secs[0] - t <= 1e-6):
-            changes.append((int(st[i]), prev, v))
-        prev = v
-    out = []
-    for i, (ns, a, b) in enumerate(changes):
-        end = changes[i + 1][0] if i + 1 < len(changes) else int(st[-1]) + 1
-        out.append(Step(ns, a, b, end))
-    return out
+    return schedule_steps(sch, st)
 
 
 def analyse(run: BagRun, modes_at: list[float] | None = None) -> dict:

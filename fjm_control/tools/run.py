@@ -28,6 +28,7 @@ import numpy as np
 
 from fjm_control.core.graph import EXECUTABLES, SAMPLE_READERS, SCHEME_NODES, sample_readers
 from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.offline.steps import first_step_time
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
 IDLE_READER = """
@@ -432,13 +433,7 @@ def _cpu_seconds(pid: int) -> float | None:
 
 
 def _step_time_ns(rec: Recording) -> int | None:
-    sch = rec.schedule
-    if sch is None:
-        return None
-    for t, v in zip(sch.times, sch.values):
-        if v != sch.initial or t > 0.0:
-            return int(round(t * 1e9))
-    return int(round(sch.times[0] * 1e9)) if sch.times else 0
+    return int(round(first_step_time(rec.schedule) * 1e9)) if rec.schedule is not None else None
 
 
 def _metrics(scheme: str, t: np.ndarray, x: np.ndarray, dt: float) -> dict:
