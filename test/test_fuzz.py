@@ -764,7 +764,8 @@ def test_reference_survives_malformed_samples(graph, tmp_path):
 
 
 def node_classes():
-    from fjm_control.nodes.mixer import MixerConfig, MixerNode
+    from fjm_control.core.mixer import MixerConfig
+    from fjm_control.nodes.mixer import MixerNode
     from fjm_control.nodes.nc_flc import NCFLCNode, NCFLCNodeConfig
     from fjm_control.nodes.pd_flc import PDFLCNode, PDFLCNodeConfig
     from fjm_control.nodes.reference import ReferenceConfig, ReferenceNode

@@ -2,11 +2,15 @@ import math
 
 import pytest
 
-from fjm_control.core.mixer import Mixer
+from fjm_control.core.mixer import Mixer, MixerConfig
+
+
+def mixer(inputs, timeout, limit, *, policy="aligned", **kw):
+    return Mixer(inputs, MixerConfig(timeout, limit, policy), **kw)
 
 
 def test_sums_when_every_live_input_answered_the_sample():
-    m = Mixer(["pd", "nc"], timeout=0.01, limit=100.0)
+    m = mixer(["pd", "nc"], timeout=0.01, limit=100.0)
     assert m.offer("pd", 0.0, 3.0, now=0.0) == []
     assert m.offer("nc", 0.0, -1.25, now=0.0) == [(0.0, 1.75, ("pd", "nc"))]
     assert m.offer("nc", 0.001, 2.0, now=0.001) == []
@@ -14,7 +18,7 @@ def test_sums_when_every_live_input_answered_the_sample():
 
 
 def test_a_stale_input_is_dropped_and_counted():
-    m = Mixer(["pd", "nc"], timeout=0.005, limit=100.0)
+    m = mixer(["pd", "nc"], timeout=0.005, limit=100.0)
     m.offer("pd", 0.0, 1.0, 0.0)
     m.offer("nc", 0.0, 1.0, 0.0)
     assert m.offer("pd", 0.001, 2.0, 0.001) == []
@@ -26,20 +30,20 @@ def test_a_stale_input_is_dropped_and_counted():
 
 
 def test_an_input_not_heard_yet_is_waited_for_during_start_up_only():
-    m = Mixer(["pd", "nc"], timeout=0.005, limit=100.0)
+    m = mixer(["pd", "nc"], timeout=0.005, limit=100.0)
     assert m.offer("pd", 0.0, 1.0, 10.0) == []
     assert m.flush(10.006) == [(0.0, 1.0, ("pd",))]
 
 
 def test_wait_for_all_never_drops_an_input():
-    m = Mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy="all")
+    m = mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy="all")
     m.offer("pd", 0.0, 1.0, 0.0)
     assert m.flush(100.0) == []
     assert m.offer("nc", 0.0, 2.0, 100.0) == [(0.0, 3.0, ("pd", "nc"))]
 
 
 def test_an_input_that_skipped_a_sample_is_not_waited_for():
-    m = Mixer(["pd", "nc"], timeout=1.0, limit=100.0)
+    m = mixer(["pd", "nc"], timeout=1.0, limit=100.0)
     m.offer("pd", 0.0, 1.0, 0.0)
     m.offer("nc", 0.0, 1.0, 0.0)
     m.offer("pd", 0.001, 1.0, 0.001)
@@ -49,14 +53,14 @@ def test_an_input_that_skipped_a_sample_is_not_waited_for():
 
 
 def test_old_and_duplicate_samples_are_ignored():
-    m = Mixer(["pd"], timeout=1.0, limit=100.0)
+    m = mixer(["pd"], timeout=1.0, limit=100.0)
     assert m.offer("pd", 1.0, 1.0, 0.0) == [(1.0, 1.0, ("pd",))]
     assert m.offer("pd", 1.0, 9.0, 0.0) == []
     assert m.offer("pd", 0.5, 9.0, 0.0) == []
 
 
 def test_output_is_clamped():
-    m = Mixer(["a", "b"], timeout=1.0, limit=10.0)
+    m = mixer(["a", "b"], timeout=1.0, limit=10.0)
     m.offer("a", 0.0, 8.0, 0.0)
     assert m.offer("b", 0.0, 8.0, 0.0)[0][1] == 10.0
     m.offer("a", 1.0, -8.0, 0.0)
@@ -65,7 +69,7 @@ def test_output_is_clamped():
 
 @pytest.mark.parametrize("v", [math.nan, math.inf, -math.inf])
 def test_non_finite_input_is_refused_and_nothing_is_lost(v):
-    m = Mixer(["a"], timeout=1.0, limit=10.0)
+    m = mixer(["a"], timeout=1.0, limit=10.0)
     with pytest.raises(ValueError, match="non-finite"):
         m.offer("a", 0.0, v, 0.0)
     assert m.offer("a", 0.0, 1.0, 0.0) == [(0.0, 1.0, ("a",))]
@@ -76,16 +80,16 @@ def test_non_finite_input_is_refused_and_nothing_is_lost(v):
 def test_bad_configuration(kw):
     args = dict(inputs=["a"], timeout=1.0, limit=1.0) | kw
     with pytest.raises(ValueError):
-        Mixer(**args)
+        mixer(**args)
 
 
 def test_unknown_input():
     with pytest.raises(ValueError, match="configured: a"):
-        Mixer(["a"], 1.0, 1.0).offer("zz", 0.0, 0.0, 0.0)
+        mixer(["a"], 1.0, 1.0).offer("zz", 0.0, 0.0, 0.0)
 
 
 def test_primary_policy_publishes_on_the_primary_and_holds_the_others():
-    m = Mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy="primary")
+    m = mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy="primary")
     assert m.offer("nc", 0.0, 1.0, 0.0) == []
     assert m.offer("pd", 0.0, 2.0, 0.0) == [(0.0, 3.0, ("pd", "nc"))]
     assert m.offer("pd", 0.001, 2.0, 0.001) == [(0.001, 3.0, ("pd", "nc"))]
@@ -97,12 +101,17 @@ def test_primary_policy_publishes_on_the_primary_and_holds_the_others():
 
 def test_unknown_policy():
     with pytest.raises(ValueError, match="primary"):
-        Mixer(["a"], 1.0, 1.0, policy="vote")
+        mixer(["a"], 1.0, 1.0, policy="vote")
 
 
 def test_pending_samples_stay_bounded_when_the_primary_is_silent():
-    m = Mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy="primary", max_pending=8)
+    m = mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy="primary", max_pending=8)
     for k in range(100):
         assert m.offer("nc", k * 1e-3, 1.0, k * 1e-3) == []
     assert len(m._pending) == 8
     assert m.offer("pd", 0.1, 2.0, 0.1) == [(0.1, 3.0, ("pd", "nc"))]
+
+
+def test_default_configuration_is_the_nodes():
+    m = Mixer(["a"])
+    assert (m.timeout, m.limit, m.policy) == (0.005, 1000.0, "primary")

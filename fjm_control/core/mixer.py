@@ -13,7 +13,7 @@ Pure logic behind the ``mixer`` node: every input command carries the stamp
   (a slower auxiliary loop is held, not waited for), else nothing. The
   critical path is then the primary's alone (real-time runs).
 
-The sum is clamped to ``limit``; a non-finite input is refused where it arrives.
+The sum is clamped to ``voltage_limit``; a non-finite input is refused where it arrives.
 Each input's stamps must not go backwards: a command older than the same
 input's previous one is ignored (see :meth:`Mixer.in_order`) and does not
 count as the input being alive.
@@ -24,8 +24,24 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from fjm_control.core.params import check, spec
 
 POLICIES = ("aligned", "all", "primary")
+
+
+@dataclass(frozen=True)
+class MixerConfig:
+    """Parameters of the ``mixer`` node (its ``inputs`` list is declared separately)."""
+
+    input_timeout: float = spec(0.005, 1e-4, 10.0, unit="s", read_only=True,
+                                doc="an input silent this long is dropped from the sum")
+    voltage_limit: float = spec(1000.0, 1e-3, 1e6, unit="V", read_only=True, doc="clamp on |sum|")
+    policy: str = spec("primary", choices=POLICIES, read_only=True,
+                       doc="primary: publish on the first input, hold the others; aligned: wait for "
+                           "every live input; all: never drop an input (lock-step)")
+
+    def __post_init__(self) -> None:
+        check(self)
 
 
 @dataclass
@@ -37,24 +53,22 @@ class _Input:
 
 
 class Mixer:
-    """``mixer.offer(name, stamp, volts, now) -> [(stamp, volts, used_inputs), ...]`` ready to publish."""
+    """``mixer.offer(name, stamp, volts, now) -> [(stamp, volts, used_inputs), ...]`` ready to publish.
 
-    def __init__(self, inputs: list[str], timeout: float, limit: float, *,
-                 policy: str = "aligned", max_pending: int = 64) -> None:
+    ``config`` defaults to ``MixerConfig()``, the ``mixer`` node's defaults.
+    """
+
+    def __init__(self, inputs: list[str], config: MixerConfig | None = None, *,
+                 max_pending: int = 64) -> None:
         if not inputs or len(set(inputs)) != len(inputs):
             raise ValueError(f"mixer inputs must be a non-empty list of unique names, got {inputs!r}")
-        if not (0.0 < timeout < math.inf):
-            raise ValueError(f"input_timeout must be finite and > 0 s, got {timeout!r}")
-        if not (0.0 < limit < math.inf):
-            raise ValueError(f"voltage_limit must be finite and > 0 V, got {limit!r}")
-        if policy not in POLICIES:
-            raise ValueError(f"mixer policy {policy!r} is not one of {', '.join(POLICIES)}")
+        c = config if config is not None else MixerConfig()
         self.inputs = {n: _Input(n) for n in inputs}
         self.primary = inputs[0]
-        self.policy = policy
+        self.policy = c.policy
         self._latest: dict[str, float] = {}
-        self.timeout = timeout
-        self.limit = limit
+        self.timeout = c.input_timeout
+        self.limit = c.voltage_limit
         self.max_pending = max_pending
         self._t0: float | None = None
         self._pending: dict[float, dict[str, float]] = {}

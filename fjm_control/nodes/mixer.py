@@ -14,7 +14,6 @@ than the same input's previous command.
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import time
 
@@ -22,8 +21,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from fjm_control.core.mixer import POLICIES, Mixer
-from fjm_control.core.params import check, spec
+from fjm_control.core.mixer import Mixer, MixerConfig
 from fjm_control.ros.common import (
     CMD_PREFIX, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_lead, declare_config, read_command,
     read_stamp, run_node, set_stamp_ns,
@@ -32,27 +30,12 @@ from fjm_control.ros.common import (
 INPUT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 
-@dataclasses.dataclass(frozen=True)
-class MixerConfig:
-    """Parameters of ``mixer`` (lists are declared separately: ``inputs``)."""
-
-    input_timeout: float = spec(0.005, 1e-4, 10.0, unit="s", read_only=True,
-                                doc="an input silent this long is dropped from the sum")
-    voltage_limit: float = spec(1000.0, 1e-3, 1e6, unit="V", read_only=True, doc="clamp on |sum|")
-    policy: str = spec("primary", choices=POLICIES, read_only=True,
-                       doc="primary: publish on the first input, hold the others; aligned: wait for "
-                           "every live input; all: never drop an input (lock-step)")
-
-    def __post_init__(self) -> None:
-        check(self)
-
-
 class MixerNode(Node):
     def __init__(self) -> None:
         super().__init__("mixer")
         c = declare_config(self, MixerConfig())
         inputs = declare_inputs(self)
-        self.mixer = Mixer(inputs, c.input_timeout, c.voltage_limit, policy=c.policy)
+        self.mixer = Mixer(inputs, c)
         self.bad = BadInputCounter(self)
         self.published = 0
         self.pub = self.create_publisher(JointState, VOLTAGE_CMD, PUBLISH_QOS)
