@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
+from fjm_control.core.params import replace
 from fjm_control.core.rulebases import NC_FLC_TABLE, PD_FLC_RULES, pd_flc_rulebase
 
 
@@ -65,6 +66,28 @@ def test_pd_flc_output_limit_clamps():
     pd = PDFLC(PDFLCConfig(output_limit=10.0))
     assert pd(math.radians(50), 0.0, 1e-3) == 10.0
     assert pd(-math.radians(50), 0.0, 1e-3) == pytest.approx(-10.0)
+
+
+def test_pd_flc_output_limit_zero_is_no_clamp():
+    pd, free = PDFLC(PDFLCConfig(output_limit=0.0)), PDFLC()
+    u = pd(math.radians(50), 0.0, 1e-3)
+    assert PDFLCConfig().output_limit == 0.0
+    assert u == free(math.radians(50), 0.0, 1e-3) and abs(u) > 10.0
+
+
+@pytest.mark.parametrize("cls", [PDFLCConfig, lambda **kw: replace(NC_FLC_LITERAL, **kw)])
+@pytest.mark.parametrize("v", [-1.0, 2e6, math.nan, None])
+def test_output_limit_out_of_range_names_the_parameter(cls, v):
+    with pytest.raises(ValueError, match="output_limit"):
+        cls(output_limit=v)
+
+
+def test_nc_flc_output_limit_clamps():
+    free = NCFLC(NC_FLC_LITERAL)
+    nc = NCFLC(replace(NC_FLC_LITERAL, output_limit=10.0))
+    assert abs(free(0.5, 1e-3, 1.0)) > 10.0
+    assert nc(0.5, 1e-3, 1.0) == math.copysign(10.0, free(0.5, 1e-3, 1.0))
+    assert nc(0.0, 1e-3, 0.0) == 0.0
 
 
 def test_pd_flc_retune_takes_effect_on_next_call():

@@ -4,7 +4,7 @@
 ``NCFLC`` (Section IV-B) maps the deflection and its rate to a voltage. Each
 is called once per sample with the sample period ``dt`` (s); neither reads a
 clock. Inputs must be finite (``ValueError`` otherwise) and the output is
-finite and within ``output_limit`` when one is set.
+finite and within ``output_limit`` when it is > 0.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 RATE_MODES = ("difference", "measured")
 
 
-def _limit(u: float, lim: float | None) -> float:
-    if lim is None:
+def _limit(u: float, lim: float) -> float:
+    if lim <= 0.0:
         return u
     return lim if u > lim else -lim if u < -lim else u
 
@@ -34,8 +34,7 @@ class PDFLCConfig:
     k3: float = spec(-985.0, -1e6, 1e6, unit="V", doc="output scaling from the normalised universe")
     rate: str = spec("difference", choices=RATE_MODES,
                      doc="de/dt from a backward difference of e, or -theta_dot measured")
-    output_limit: float | None = spec(None, 0.0, 1e6, unit="V", nullable=True,
-                                      doc="clamp on |u|; None = no clamp")
+    output_limit: float = spec(0.0, 0.0, 1e6, unit="V", doc="clamp on |u|; 0 = none")
 
     def __post_init__(self) -> None:
         check(self)
@@ -78,8 +77,7 @@ class PDFLC:
         else:
             de = 0.0 if self._e_prev is None else (e - self._e_prev) / dt
         self._e_prev = e
-        u = c.k3 * self._eval(c.k1 * e, c.k2 * de)
-        return u if c.output_limit is None else _limit(u, c.output_limit)
+        return _limit(c.k3 * self._eval(c.k1 * e, c.k2 * de), c.output_limit)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,8 +95,7 @@ class NCFLCConfig:
                      doc="dalpha/dt measured, or a backward difference of alpha")
     rate_filter_tau: float = spec(0.0, 0.0, 10.0, unit="s",
                                   doc="first-order low-pass on the differenced rate; 0 = none")
-    output_limit: float | None = spec(None, 0.0, 1e6, unit="V", nullable=True,
-                                      doc="clamp on |u|; None = no clamp")
+    output_limit: float = spec(0.0, 0.0, 1e6, unit="V", doc="clamp on |u|; 0 = none")
 
     def __post_init__(self) -> None:
         check(self)
@@ -157,5 +154,4 @@ class NCFLC:
             rate = raw if tau <= 0.0 else self._rate + (raw - self._rate) * dt / (tau + dt)
         self._alpha_prev = alpha
         self._rate = rate
-        u = c.sign * self._eval(alpha, rate)
-        return u if c.output_limit is None else _limit(u, c.output_limit)
+        return _limit(c.sign * self._eval(alpha, rate), c.output_limit)

@@ -4,7 +4,7 @@ Answers each ``/fjm/joint_states`` sample with a voltage on ``/fjm/cmd/nc_flc``
 stamped like the sample. Parameters are those of ``NCFLCConfig`` (defaults: the
 calibrated configuration; ``config/`` has the literal one); all can be
 changed live and apply from the next sample. Every answer is within
-``voltage_range`` (the output universe).
+``voltage_range`` (the output universe) and ``output_limit`` (V) when that is > 0.
 """
 
 from __future__ import annotations
@@ -33,15 +33,15 @@ class NCFLCNode(SampleDriven):
         super().__init__("nc_flc", CMD_PREFIX + "nc_flc")
         self.nominal_dt = 1.0 / declare_config(self, NCFLCNodeConfig()).rate_hz
         self.controller = NCFLC(declare_config(self, NC_FLC_CALIBRATED))
-        live_retune(self, [n for n, s in specs(NC_FLC_CALIBRATED).items() if not s.nullable],
+        live_retune(self, list(specs(NC_FLC_CALIBRATED)),
                     lambda ch: self.controller.retune(**ch))
 
     def output_bound(self) -> float:
-        """The output universe, ``voltage_range``, or ``output_limit`` if smaller (V)."""
+        """The output universe, ``voltage_range``, or ``output_limit`` if set and smaller (V)."""
         out = self.controller.engine.rulebase.output
         bound = max(abs(out.lo), abs(out.hi))
         lim = self.controller.config.output_limit
-        return min(bound, lim) if lim is not None else bound
+        return min(bound, lim) if lim > 0.0 else bound
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float:
         return self.controller(state[1], dt, state[3])

@@ -7,9 +7,10 @@ its value for the same sample when it is there, else the newest older one
 (the shaper's hop stays off the critical path, and a lagging controller never
 uses a value from the future); ``wait_for_shaped`` waits for the sample's own
 value instead, as lock-step runs do. ``k1``, ``k2``,
-``k3`` and ``rate`` can be changed live; they apply from the next sample.
+``k3``, ``rate`` and ``output_limit`` can be changed live; they apply from the next sample.
 A shaped value stamped before the newest one held, or ahead of the node's
-clock, is refused; every answer is within ``|k3|`` times the output universe.
+clock, is refused; every answer is within ``|k3|`` times the output universe and within
+``output_limit`` (V) when that is > 0.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ class PDFLCNode(SampleDriven):
         self.controller = PDFLC(declare_config(self, PDFLCConfig()))
         out = self.controller.engine.rulebase.output
         self.universe = max(abs(out.lo), abs(out.hi))
-        live_retune(self, [n for n, s in specs(PDFLCConfig).items() if not s.nullable],
+        live_retune(self, list(specs(PDFLCConfig)),
                     lambda ch: self.controller.retune(**ch))
         self.schedule = None
         self.shaped: dict[int, float] = {}
@@ -62,10 +63,10 @@ class PDFLCNode(SampleDriven):
             self.subscribe_schedule()
 
     def output_bound(self) -> float:
-        """|k3| times the normalised output universe, or ``output_limit`` if smaller (V)."""
+        """|k3| times the normalised output universe, or ``output_limit`` if set and smaller (V)."""
         c = self.controller.config
         bound = abs(c.k3) * self.universe
-        return min(bound, c.output_limit) if c.output_limit is not None else bound
+        return min(bound, c.output_limit) if c.output_limit > 0.0 else bound
 
     def on_shaped(self, msg: JointState) -> None:
         try:
