@@ -1,5 +1,5 @@
 # PD-FLC with the non-collocated FLC summed (paper Section IV-B), calibrated nc-FLC
-# (fjm_control/offline/calibrated.py; docs/reproduction.md). For the literal universes set
+# (fjm_control/core/calibrated.py; docs/reproduction.md). For the literal universes set
 # alpha_range 1.2, alpha_rate_range 0.015, voltage_range 447.0, inner 0.3333, outer 0.6667.
 plant_sim:
   ros__parameters:

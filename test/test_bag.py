@@ -12,6 +12,7 @@ import yaml
 from fjm_control.io.bag import BagError, BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC, read_bag
 from fjm_control.offline.closed_loop import simulate
 from fjm_control.offline.evaluation import scheme_metrics
+from fjm_control.core.controllers import NC_FLC_LITERAL
 from fjm_control.core.reference import StepSchedule
 from fjm_control.tools.report import analyse, main as report_main, steps_of
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
@@ -56,7 +57,7 @@ def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap"
 
 @pytest.fixture(scope="module")
 def offline():
-    return simulate("pd_flc_flc", duration=3.0)
+    return simulate("pd_flc_flc", duration=3.0, nc=NC_FLC_LITERAL)
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])

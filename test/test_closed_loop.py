@@ -3,12 +3,14 @@ import math
 import numpy as np
 import pytest
 
-from fjm_control.offline.closed_loop import SCHEMES, ShaperConfig, simulate
-from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig
-from fjm_control.core.shapers import design
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLC, PDFLC
+from fjm_control.core.params import replace
+from fjm_control.core.shapers import ShaperConfig, design
+from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_plant_sim.model import Plant, profile
 
-NC = NCFLCConfig(alpha_range=0.3, alpha_rate_range=3.0, voltage_range=100.0)
+NC = replace(NC_FLC_LITERAL, alpha_range=0.3, alpha_rate_range=3.0, voltage_range=100.0)
 
 
 def test_unknown_scheme_and_bad_arguments():
@@ -75,10 +77,16 @@ def test_is_scheme_shapes_the_step_with_zvdd():
     assert np.all(np.diff(run.shaped_reference) >= -1e-15)
 
 
-def test_is_shaper_defaults_to_the_open_loop_mode():
-    name, wn, zeta = ShaperConfig().resolve(profile("paper"))
-    assert name == "zvdd"
-    assert (wn, zeta) == profile("paper").params.deflection_mode()
+def test_defaults_are_the_calibrated_configurations_the_nodes_run():
+    for scheme, kw in (("pd_flc_is", dict(shaper=SHAPER_CALIBRATED)), ("pd_flc_flc", dict(nc=NC_FLC_CALIBRATED))):
+        np.testing.assert_array_equal(simulate(scheme, duration=0.5).x, simulate(scheme, duration=0.5, **kw).x)
+
+
+def test_open_loop_mode_design_is_a_shaper_config():
+    wn, zeta = profile("paper").params.deflection_mode()
+    run = simulate("pd_flc_is", duration=0.5, shaper=ShaperConfig("zvdd", wn, zeta))
+    A, _ = design("zvdd", wn, zeta)
+    assert run.shaped_reference[0] == pytest.approx(A[0] * math.radians(50))
 
 
 def test_srv02_profile_saturates_at_10_volts():

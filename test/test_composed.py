@@ -9,7 +9,7 @@ import pytest
 
 from fjm_control.ros import realtime
 from fjm_control.tools import run as fjm_run
-from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import simulate
 
 from rosgraph import env_for, new_domain

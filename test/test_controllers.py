@@ -90,6 +90,11 @@ def test_nc_flc_output_limit_clamps():
     assert nc(0.0, 1e-3, 0.0) == 0.0
 
 
+def test_nc_flc_universes_have_no_default():
+    with pytest.raises(TypeError, match="alpha_range"):
+        NCFLCConfig()
+
+
 def test_pd_flc_retune_takes_effect_on_next_call():
     pd = PDFLC()
     u1 = pd(0.5, 0.0, 1e-3, 0.0)
@@ -126,35 +131,35 @@ def test_pd_flc_is_odd():
 def test_nc_flc_literal_universes_as_printed():
     c = NC_FLC_LITERAL
     assert (c.alpha_range, c.alpha_rate_range, c.voltage_range) == (1.2, 0.015, 447.0)
-    rb = NCFLC().engine.rulebase
+    rb = NCFLC(NC_FLC_LITERAL).engine.rulebase
     assert rb.inputs[0].lo == -1.2 and rb.inputs[1].hi == 0.015 and rb.output.hi == 447.0
 
 
 def test_nc_flc_zero_deflection_gives_zero_and_saturated_rate_gives_pb_centroid():
-    nc = NCFLC()
+    nc = NCFLC(NC_FLC_LITERAL)
     assert nc(0.0, 1e-3, 0.0) == 0.0
-    pb = NCFLC().engine.rulebase.output.terms[-1][1]
+    pb = NCFLC(NC_FLC_LITERAL).engine.rulebase.output.terms[-1][1]
     a, b, c, d = pb.points
-    expected = dense_centroid([0, 0, 0, 0, 1.0], NCFLC().engine.rulebase.output.terms, -447, 447)
+    expected = dense_centroid([0, 0, 0, 0, 1.0], NCFLC(NC_FLC_LITERAL).engine.rulebase.output.terms, -447, 447)
     assert nc(0.0, 1e-3, 5.0) == pytest.approx(expected, abs=1e-3)
     assert expected > (a + d) / 2
 
 
 def test_nc_flc_sign_reverses_output():
-    plus = NCFLC(NCFLCConfig(alpha_rate_range=2.0))
-    minus = NCFLC(NCFLCConfig(alpha_rate_range=2.0, sign=-1.0))
+    plus = NCFLC(replace(NC_FLC_LITERAL, alpha_rate_range=2.0))
+    minus = NCFLC(replace(NC_FLC_LITERAL, alpha_rate_range=2.0, sign=-1.0))
     assert minus(0.1, 1e-3, 0.5) == pytest.approx(-plus(0.1, 1e-3, 0.5))
 
 
 def test_nc_flc_difference_rate_with_filter():
-    cfg = NCFLCConfig(alpha_rate_range=10.0, rate="difference", rate_filter_tau=0.01)
+    cfg = replace(NC_FLC_LITERAL, alpha_rate_range=10.0, rate="difference", rate_filter_tau=0.01)
     nc = NCFLC(cfg)
     dt = 1e-3
     nc(0.0, dt)
     nc(0.001, dt)
     raw = 0.001 / dt
     assert nc._rate == pytest.approx(raw * dt / (0.01 + dt))
-    unfiltered = NCFLC(NCFLCConfig(alpha_rate_range=10.0, rate="difference"))
+    unfiltered = NCFLC(replace(NC_FLC_LITERAL, alpha_rate_range=10.0, rate="difference"))
     unfiltered(0.0, dt)
     u = unfiltered(0.001, dt)
     assert u == pytest.approx(unfiltered.engine(0.001, raw))
@@ -165,10 +170,10 @@ def test_nc_flc_difference_rate_with_filter():
                                       (dict(rate_filter_tau=-1.0), "rate_filter_tau")])
 def test_nc_flc_config_validation_names_the_parameter(kw, name):
     with pytest.raises(ValueError, match=name):
-        NCFLCConfig(**kw)
+        replace(NC_FLC_LITERAL, **kw)
 
 
 def test_nc_flc_retune_rebuilds_universes():
-    nc = NCFLC()
+    nc = NCFLC(NC_FLC_LITERAL)
     nc.retune(voltage_range=100.0)
     assert nc.engine.rulebase.output.hi == 100.0

@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
 
-from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, PDFLCConfig
 from fjm_control.core.params import specs
 from fjm_control.core.reference import StepSchedule
@@ -355,7 +355,7 @@ class Replica:
 
 
 def shaper_replica(schedule):
-    shaper = StreamingShaper.from_design(SHAPER_CALIBRATED.name, SHAPER_CALIBRATED.wn, SHAPER_CALIBRATED.zeta,
+    shaper = StreamingShaper.from_design(SHAPER_CALIBRATED.shaper, SHAPER_CALIBRATED.wn, SHAPER_CALIBRATED.zeta,
                                          1e-3)
     first = [True]
 
@@ -775,7 +775,7 @@ def node_classes():
     return {
         "pd_flc": (PDFLCNode, [PDFLCNodeConfig, PDFLCConfig]),
         "nc_flc": (NCFLCNode, [NCFLCNodeConfig, NC_FLC_CALIBRATED]),
-        "zvdd_shaper": (ShaperNode, [ShaperNodeConfig]),
+        "zvdd_shaper": (ShaperNode, [ShaperNodeConfig, SHAPER_CALIBRATED]),
         "mixer": (MixerNode, [MixerConfig]),
         "reference": (ReferenceNode, [ReferenceConfig]),
         "plant_sim": (PlantSimNode, [PlantSimConfig]),

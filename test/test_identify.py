@@ -14,7 +14,8 @@ import pytest
 import yaml
 
 from fjm_control.offline import identify as I
-from fjm_control.offline.closed_loop import ShaperConfig, simulate
+from fjm_control.core.shapers import ShaperConfig
+from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.params import specs
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.shapers import SHAPERS
@@ -148,7 +149,7 @@ def test_model_mode_refuses_unbounded_or_unheld_loops() -> None:
     no_limit = dataclasses.replace(profile("srv02"), voltage_limit=None)
     with pytest.raises(ValueError, match="no voltage limit"):
         I.model_mode(no_limit)
-    from fjm_control.offline.calibrated import NC_FLC_CALIBRATED
+    from fjm_control.core.calibrated import NC_FLC_CALIBRATED
     with pytest.raises(ValueError, match="does not hold the hub"):
         I.model_mode("srv02", "pd_flc_flc", nc=NC_FLC_CALIBRATED)
     with pytest.raises(ValueError, match="unknown scheme"):
@@ -299,8 +300,6 @@ def test_identify_refuses_bad_input() -> None:
 # --- parameter file ------------------------------------------------------------------------------
 
 def test_yaml_text_and_round_trip_into_node_config(tmp_path: Path) -> None:
-    from fjm_control.nodes.zvdd_shaper import ShaperNodeConfig
-
     text = I.shaper_params_yaml("zvdd", 18.5, 0.05)
     assert text == ("zvdd_shaper:\n  ros__parameters:\n    shaper: zvdd\n    wn: 18.5\n"
                     "    zeta: 0.05\n")
@@ -310,13 +309,10 @@ def test_yaml_text_and_round_trip_into_node_config(tmp_path: Path) -> None:
         doc = yaml.safe_load(path.read_text())
         params = doc["zvdd_shaper"]["ros__parameters"]
         assert isinstance(params["wn"], float) and isinstance(params["zeta"], float)
-        cfg = ShaperNodeConfig(**params)
+        cfg = ShaperConfig(**params)
         assert (cfg.shaper, cfg.wn, cfg.zeta) == (name, wn, zeta)
     assert path.read_text().startswith("# fjm identify\n# run 1\n")
-    node, offline = specs(ShaperNodeConfig), specs(ShaperConfig)
-    for key in ("wn", "zeta"):
-        assert (node[key].lo, node[key].hi) == (offline[key].lo, offline[key].hi)
-    assert node["shaper"].choices == offline["name"].choices
+    assert set(params) == set(specs(ShaperConfig))
 
 
 @pytest.mark.parametrize("name, wn, zeta, match", [

@@ -11,7 +11,7 @@ import pytest
 from rosgraph import BIN, Probe, env_for, processes
 
 from fjm_control.tools import run as fjm_run
-from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.offline.evaluation import scheme_metrics
 

@@ -82,14 +82,18 @@ class PDFLC:
 
 @dataclasses.dataclass(frozen=True)
 class NCFLCConfig:
-    """Non-collocated FLC (Section IV-B): universes, set layout and rate estimate."""
+    """Non-collocated FLC (Section IV-B): universes, set layout and rate estimate.
 
-    alpha_range: float = spec(1.2, 1e-9, 100.0, unit="rad", doc="alpha universe is [-range, range]")
-    alpha_rate_range: float = spec(0.015, 1e-9, 1e4, unit="rad/s",
+    The universes and the set layout have no default: the paper's are :data:`NC_FLC_LITERAL`,
+    the ones the nodes and the offline loop use ``fjm_control.core.calibrated.NC_FLC_CALIBRATED``.
+    """
+
+    alpha_range: float = spec(dataclasses.MISSING, 1e-9, 100.0, unit="rad", doc="alpha universe is [-range, range]")
+    alpha_rate_range: float = spec(dataclasses.MISSING, 1e-9, 1e4, unit="rad/s",
                                    doc="dalpha/dt universe is [-range, range]")
-    voltage_range: float = spec(447.0, 1e-9, 1e6, unit="V", doc="output universe is [-range, range]")
-    inner: float = spec(1.0 / 3.0, 1e-3, 0.999, doc="NS/PS peak as a fraction of the range")
-    outer: float = spec(2.0 / 3.0, 1e-3, 1.0, doc="NB/PB shoulder start as a fraction of the range")
+    voltage_range: float = spec(dataclasses.MISSING, 1e-9, 1e6, unit="V", doc="output universe is [-range, range]")
+    inner: float = spec(dataclasses.MISSING, 1e-3, 0.999, doc="NS/PS peak as a fraction of the range")
+    outer: float = spec(dataclasses.MISSING, 1e-3, 1.0, doc="NB/PB shoulder start as a fraction of the range")
     sign: float = spec(1.0, -1.0, 1.0, doc="+1: PB output is a positive voltage; -1 reverses it")
     rate: str = spec("measured", choices=RATE_MODES,
                      doc="dalpha/dt measured, or a backward difference of alpha")
@@ -107,15 +111,16 @@ class NCFLCConfig:
             raise ValueError(f"NCFLCConfig.sign = {self.sign!r} must be -1 or +1")
 
 
-NC_FLC_LITERAL = NCFLCConfig()
+NC_FLC_LITERAL = NCFLCConfig(alpha_range=1.2, alpha_rate_range=0.015, voltage_range=447.0,
+                             inner=1.0 / 3.0, outer=2.0 / 3.0)
 """Universes exactly as printed in Section IV-B; evenly spaced breakpoints (Fig. 4 is missing)."""
 
 
 class NCFLC:
     """Non-collocated fuzzy controller: ``u = nc(alpha, dt, alpha_dot=None)`` in volts."""
 
-    def __init__(self, config: NCFLCConfig | None = None) -> None:
-        self.config = config if config is not None else NC_FLC_LITERAL
+    def __init__(self, config: NCFLCConfig) -> None:
+        self.config = config
         self._build()
         self._alpha_prev: float | None = None
         self._rate = 0.0

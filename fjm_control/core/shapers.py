@@ -30,6 +30,7 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import numbers
@@ -41,9 +42,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import fsolve
 
+from fjm_control.core.params import check, spec
+
 __all__ = [
     "DEFAULT_VTOL",
     "ParamSpec",
+    "ShaperConfig",
     "ShaperDef",
     "SHAPERS",
     "StreamingShaper",
@@ -417,6 +421,31 @@ def design(name: str, wn: float, zeta: float, **kw: float) -> tuple[FloatArray, 
     """
     sd, w, z, params = _validated(name, wn, zeta, kw)
     return sd.design(w, z, **params)
+
+
+@dataclasses.dataclass(frozen=True)
+class ShaperConfig:
+    """Shaper of PD-FLC-IS: ``shaper`` (registry name), ``wn`` (rad/s), ``zeta`` (1).
+
+    The parameters of the ``zvdd_shaper`` node and of the offline loop; the
+    calibrated design point is ``fjm_control.core.calibrated.SHAPER_CALIBRATED``.
+    """
+
+    shaper: str = spec(dataclasses.MISSING, choices=tuple(SHAPERS), doc="shaper in the registry")
+    wn: float = spec(dataclasses.MISSING, 1e-3, 1e4, unit="rad/s", doc="design natural frequency")
+    zeta: float = spec(dataclasses.MISSING, 0.0, 0.99, unit="1", doc="design damping ratio")
+
+    def __post_init__(self) -> None:
+        check(self)
+        design(self.shaper, self.wn, self.zeta)
+
+    def impulses(self) -> tuple[FloatArray, FloatArray]:
+        """``(A, T s)`` of this design."""
+        return design(self.shaper, self.wn, self.zeta)
+
+    def streaming(self, dt: float, initial: float = 0.0) -> StreamingShaper:
+        """A :class:`StreamingShaper` of this design at period ``dt`` s."""
+        return StreamingShaper.from_design(self.shaper, self.wn, self.zeta, dt, initial=initial)
 
 
 def _residual_scalar(a: FloatArray, t: FloatArray, w: float, zeta: float) -> float:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from fjm_control.offline.calibrated import NC_FLC_CALIBRATED
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED
 from fjm_control.core.controllers import NCFLC
 from fjm_control.core.params import check, spec, specs
 from fjm_control.ros.common import CMD_PREFIX, SampleDriven, declare_config, live_retune, run_node

@@ -17,24 +17,20 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from fjm_control.offline.calibrated import SHAPER_CALIBRATED
-from fjm_control.core.params import check, spec
-from fjm_control.core.shapers import SHAPERS, StreamingShaper, design
+from fjm_control.core.calibrated import SHAPER_CALIBRATED
+from fjm_control.core.params import check, replace, spec, specs
+from fjm_control.core.shapers import ShaperConfig
 from fjm_control.ros.common import REFERENCE_SHAPED, SampleDriven, declare_config, live_retune, run_node
 
 
 @dataclasses.dataclass(frozen=True)
 class ShaperNodeConfig:
-    """Parameters of ``zvdd_shaper``."""
+    """Wiring of the ``zvdd_shaper`` node (the shaper's own parameters are ShaperConfig)."""
 
-    shaper: str = spec(SHAPER_CALIBRATED.name, choices=tuple(SHAPERS), doc="shaper in the registry")
-    wn: float = spec(SHAPER_CALIBRATED.wn, 1e-3, 1e4, unit="rad/s", doc="design natural frequency")
-    zeta: float = spec(SHAPER_CALIBRATED.zeta, 0.0, 0.99, unit="1", doc="design damping ratio")
     rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="control rate")
 
     def __post_init__(self) -> None:
         check(self)
-        design(self.shaper, self.wn, self.zeta)
 
 
 class ShaperNode(SampleDriven):
@@ -42,21 +38,20 @@ class ShaperNode(SampleDriven):
 
     def __init__(self) -> None:
         super().__init__("zvdd_shaper", REFERENCE_SHAPED)
-        self.config = c = declare_config(self, ShaperNodeConfig())
-        self.nominal_dt = 1.0 / c.rate_hz
-        self.shaper = StreamingShaper.from_design(c.shaper, c.wn, c.zeta, self.nominal_dt)
+        self.config = declare_config(self, SHAPER_CALIBRATED)
+        self.nominal_dt = 1.0 / declare_config(self, ShaperNodeConfig()).rate_hz
+        self.shaper = self.config.streaming(self.nominal_dt)
         self.gain = 0.0
         self.weights_seen()
-        live_retune(self, ["shaper", "wn", "zeta"], self.retune)
+        live_retune(self, list(specs(ShaperConfig)), self.retune)
         self.subscribe_schedule()
 
     def weights_seen(self) -> None:
         self.gain = max(self.gain, math.fsum(abs(w) for _, w in self.shaper.taps))
 
     def retune(self, changes: dict) -> None:
-        new = dataclasses.replace(self.config, **changes)
-        A, T = design(new.shaper, new.wn, new.zeta)
-        self.shaper.retune(A, T)
+        new = replace(self.config, **changes)
+        self.shaper.retune(*new.impulses())
         self.weights_seen()
         self.config = new
 

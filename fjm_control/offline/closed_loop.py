@@ -18,33 +18,13 @@ import numpy as np
 
 from fjm_plant_sim.model import Plant, Profile, Sensor, profile
 
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
-from fjm_control.core.params import check, spec
 from fjm_control.core.reference import StepSchedule
-from fjm_control.core.shapers import SHAPERS, StreamingShaper
+from fjm_control.core.shapers import ShaperConfig
 
 SCHEMES = ("pd_flc", "pd_flc_flc", "pd_flc_is")
 """Section V: PD-FLC alone, with the non-collocated FLC summed, with a ZVDD-shaped reference."""
-
-
-@dataclasses.dataclass(frozen=True)
-class ShaperConfig:
-    """Input shaper of PD-FLC-IS. ``wn``/``zeta`` None = the plant's open-loop deflection mode."""
-
-    name: str = spec("zvdd", choices=tuple(SHAPERS), doc="shaper in fjm_control.core.shapers.SHAPERS")
-    wn: float | None = spec(None, 1e-3, 1e4, unit="rad/s", nullable=True, doc="design natural frequency")
-    zeta: float | None = spec(None, 0.0, 0.99, unit="1", nullable=True, doc="design damping ratio")
-
-    def __post_init__(self) -> None:
-        check(self)
-
-    def resolve(self, prof: Profile) -> tuple[str, float, float]:
-        wn0, z0 = prof.params.deflection_mode()
-        return (
-            self.name,
-            self.wn if self.wn is not None else wn0,
-            self.zeta if self.zeta is not None else z0,
-        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,7 +63,11 @@ def simulate(
     delay: int = 0,
     x0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
 ) -> Run:
-    """Run ``scheme`` for ``duration`` s at period ``dt`` s and return the recorded arrays."""
+    """Run ``scheme`` for ``duration`` s at period ``dt`` s and return the recorded arrays.
+
+    ``pd``, ``nc`` and ``shaper`` default to what the nodes run: ``PDFLCConfig()`` and the
+    calibrated configurations of :mod:`fjm_control.core.calibrated`.
+    """
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
     if not (math.isfinite(duration) and duration > 0.0):
@@ -95,11 +79,10 @@ def simulate(
     sensor = Sensor(prof.sensor)
     ref = reference if reference is not None else StepSchedule.from_degrees([0.0], [step_deg])
     pd_ctl = PDFLC(pd)
-    nc_ctl = NCFLC(nc) if scheme == "pd_flc_flc" else None
+    nc_ctl = NCFLC(nc if nc is not None else NC_FLC_CALIBRATED) if scheme == "pd_flc_flc" else None
     shp = None
     if scheme == "pd_flc_is":
-        name, wn, zeta = (shaper if shaper is not None else ShaperConfig()).resolve(prof)
-        shp = StreamingShaper.from_design(name, wn, zeta, dt)
+        shp = (shaper if shaper is not None else SHAPER_CALIBRATED).streaming(dt)
     n = int(round(duration / dt)) + 1
     rows: list[tuple[float, ...]] = []
     append = rows.append

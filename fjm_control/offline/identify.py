@@ -38,9 +38,10 @@ from scipy.optimize import least_squares
 
 from fjm_plant_sim.model import Plant, Profile, profile
 
-from fjm_control.offline.closed_loop import SCHEMES, ShaperConfig, simulate
+from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
-from fjm_control.core.shapers import DEFAULT_VTOL, SHAPERS, design, duration, residual_vibration
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED
+from fjm_control.core.shapers import DEFAULT_VTOL, SHAPERS, ShaperConfig, design, duration, residual_vibration
 
 __all__ = [
     "MethodValue",
@@ -635,7 +636,7 @@ def _small_signal_run(prof: Profile, scheme: str, dt: float, delay: int, pd: PDF
     closed_loop.simulate with exact sensors. Returns (x rows, blow-up sample or None)."""
     plant = Plant(dataclasses.replace(prof, voltage_limit=None), dt)
     pd_ctl = PDFLC(pd)
-    nc_ctl = NCFLC(nc) if scheme == "pd_flc_flc" else None
+    nc_ctl = NCFLC(nc if nc is not None else NC_FLC_CALIBRATED) if scheme == "pd_flc_flc" else None
     pending = [0.0] * delay
     x = (0.0, eps, 0.0, 0.0)
     limit = MODEL_GROWTH_LIMIT * eps
@@ -862,9 +863,9 @@ def shaper_params_yaml(name: str, wn: float, zeta: float, *, node: str = "zvdd_s
                        comment: str | None = None) -> str:
     """ROS 2 parameter file text for ``zvdd_shaper``: ``shaper``, ``wn`` (rad/s), ``zeta``.
 
-    Values are checked against the node's declared ranges (``ShaperConfig`` carries the
-    same specs as ``nodes.zvdd_shaper.ShaperNodeConfig``: wn in [1e-3, 1e4] rad/s, zeta in
-    [0, 0.99]) and with ``shapers.design``; ValueError otherwise. Floats are written in
+    Values are checked against the node's declared ranges (``shapers.ShaperConfig``, the
+    node's parameters: wn in [1e-3, 1e4] rad/s, zeta in [0, 0.99], and ``shapers.design``);
+    ValueError otherwise. Floats are written in
     positional notation (``0.00001``, never ``1e-05``, which YAML 1.1 reads as a string)
     and always with a decimal point, so ROS declares them as doubles.
     """

@@ -16,8 +16,9 @@ import numpy as np
 from fjm_plant_sim.model import PlantParams, profile
 
 from fjm_control.offline import metrics
-from fjm_control.offline.calibrated import NC_FLC_ALTERNATIVES, NC_FLC_CALIBRATED, SHAPER_CALIBRATED
-from fjm_control.offline.closed_loop import SCHEMES, ShaperConfig, simulate
+from fjm_control.core.calibrated import NC_FLC_ALTERNATIVES, NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.shapers import ShaperConfig
+from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, PDFLCConfig
 from fjm_control.offline.evaluation import PSD_WINDOW, SETTLING_BAND, modes_of, scheme_metrics
 
@@ -69,9 +70,9 @@ def tables() -> str:
         _row(f"closed-loop mode {SHAPER_CALIBRATED.wn / (2 * math.pi):.2f} Hz, zeta "
              f"{SHAPER_CALIBRATED.zeta:.2f} (chosen)", simulate("pd_flc_is", shaper=SHAPER_CALIBRATED), ref),
         _row(f"open-loop model mode {wn0 / (2 * math.pi):.2f} Hz, zeta {z0:.4f}",
-             simulate("pd_flc_is", shaper=ShaperConfig()), ref),
+             simulate("pd_flc_is", shaper=ShaperConfig("zvdd", wn0, z0)), ref),
         _row("paper's mode 1, 2.94 Hz, zeta 0", simulate(
-            "pd_flc_is", shaper=ShaperConfig(wn=2 * math.pi * 2.94, zeta=0.0)), ref),
+            "pd_flc_is", shaper=ShaperConfig("zvdd", 2 * math.pi * 2.94, 0.0)), ref),
     ])
     section("Non-collocated FLC, PD-FLC-FLC (modes read at PD-FLC's)", [
         _row("calibrated (chosen)", simulate("pd_flc_flc", nc=NC_FLC_CALIBRATED), ref),

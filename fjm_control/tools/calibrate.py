@@ -56,7 +56,8 @@ import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
 from fjm_control.core import paper
-from fjm_control.offline.closed_loop import ShaperConfig, simulate
+from fjm_control.core.shapers import ShaperConfig
+from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.controllers import NCFLCConfig
 from fjm_control.offline.evaluation import scheme_metrics
 
@@ -230,7 +231,7 @@ def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_
 
 
 def _evaluate_shaper(wn: float, zeta: float, ref: dict, duration: float) -> tuple[float, dict]:
-    run = simulate("pd_flc_is", shaper=ShaperConfig(wn=wn, zeta=zeta), duration=duration)
+    run = simulate("pd_flc_is", shaper=ShaperConfig("zvdd", wn, zeta), duration=duration)
     m = scheme_metrics(run.t, run.theta, run.alpha, [x["freq_hz"] for x in ref["modes"]])
     return score(m, "pd_flc_is", ref), m
 
@@ -247,7 +248,7 @@ def search_shaper(freqs_hz: np.ndarray, zetas: np.ndarray, duration: float = 5.0
     best = min(rows, key=lambda r: r["score"])
     log(f"ZVDD grid: best f_n = {best['freq_hz']:.3f} Hz, zeta = {best['zeta']:.3f}, "
         f"score {best['score']:.4f}")
-    cfg = ShaperConfig(wn=2 * math.pi * best["freq_hz"], zeta=best["zeta"])
+    cfg = ShaperConfig("zvdd", 2 * math.pi * best["freq_hz"], best["zeta"])
     return cfg, best["metrics"], best["score"], rows
 
 

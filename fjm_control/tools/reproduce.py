@@ -8,11 +8,10 @@ import math
 import pathlib
 import sys
 
-from fjm_plant_sim.model import profile
-
 from fjm_control.core import paper
-from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
-from fjm_control.offline.closed_loop import SCHEMES, Run, ShaperConfig, simulate
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.shapers import ShaperConfig
+from fjm_control.offline.closed_loop import SCHEMES, Run, simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLCConfig
 from fjm_control.offline.evaluation import deflection_psd, scheme_metrics
 
@@ -179,8 +178,8 @@ def main(argv: list[str] | None = None) -> int:
         paths = write_figures(runs, a.out)
         from fjm_control.io.shaper_figures import write_robustness_figure
 
-        _, wn, zeta = SHAPER_CALIBRATED.resolve(profile("paper"))
-        paths.append(write_robustness_figure(a.out / "shaper_robustness.png", wn, zeta))
+        paths.append(write_robustness_figure(a.out / "shaper_robustness.png", SHAPER_CALIBRATED.wn,
+                                             SHAPER_CALIBRATED.zeta))
     if a.json:
         print(json.dumps({"schemes": metrics, "nc_flc_config": a.nc_flc}))
         return 0

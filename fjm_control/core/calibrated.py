@@ -1,5 +1,6 @@
 """The calibrated configurations: the output of ``fjm calibrate`` (docs/reproduction.md).
 
+The defaults of the ``nc_flc`` and ``zvdd_shaper`` nodes and of the offline loop.
 Regenerate with ``fjm calibrate`` (seeded; it prints these numbers as JSON) and
 copy the result here. Values are kept to the digits the search printed, so a
 re-run reproduces the tables in docs/reproduction.md exactly.
@@ -9,8 +10,8 @@ from __future__ import annotations
 
 import math
 
-from fjm_control.offline.closed_loop import ShaperConfig
 from fjm_control.core.controllers import NCFLCConfig
+from fjm_control.core.shapers import ShaperConfig
 
 NC_FLC_CALIBRATED = NCFLCConfig(
     alpha_range=0.09753687655846334,
@@ -40,5 +41,5 @@ NC_FLC_ALTERNATIVES: dict[str, NCFLCConfig] = {
 ``score`` (random search + Nelder-Mead, seed 1); ``rise_first`` is the smallest deflection
 found with the rise time inside its target (a constrained probe of the calibration study)."""
 
-SHAPER_CALIBRATED = ShaperConfig(name="zvdd", wn=2.0 * math.pi * 2.95, zeta=0.01)
+SHAPER_CALIBRATED = ShaperConfig(shaper="zvdd", wn=2.0 * math.pi * 2.95, zeta=0.01)
 """ZVDD at the PD-FLC closed-loop mode (2.95 Hz, zeta 0.01): the best of the (f_n, zeta) grid."""
