@@ -78,8 +78,10 @@ def test_is_scheme_shapes_the_step_with_zvdd():
 
 
 def test_defaults_are_the_calibrated_configurations_the_nodes_run():
-    for scheme, kw in (("pd_flc_is", dict(shaper=SHAPER_CALIBRATED)), ("pd_flc_flc", dict(nc=NC_FLC_CALIBRATED))):
-        np.testing.assert_array_equal(simulate(scheme, duration=0.5).x, simulate(scheme, duration=0.5, **kw).x)
+    for scheme, kw in (("pd_flc_is", dict(shaper=SHAPER_CALIBRATED)),
+                       ("pd_flc_flc", dict(nc=NC_FLC_CALIBRATED))):
+        default, explicit = simulate(scheme, duration=0.5), simulate(scheme, duration=0.5, **kw)
+        np.testing.assert_array_equal(default.x, explicit.x)
 
 
 def test_open_loop_mode_design_is_a_shaper_config():

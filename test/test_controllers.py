@@ -140,7 +140,7 @@ def test_nc_flc_zero_deflection_gives_zero_and_saturated_rate_gives_pb_centroid(
     assert nc(0.0, 1e-3, 0.0) == 0.0
     pb = NCFLC(NC_FLC_LITERAL).engine.rulebase.output.terms[-1][1]
     a, b, c, d = pb.points
-    expected = dense_centroid([0, 0, 0, 0, 1.0], NCFLC(NC_FLC_LITERAL).engine.rulebase.output.terms, -447, 447)
+    expected = dense_centroid([0, 0, 0, 0, 1.0], nc.engine.rulebase.output.terms, -447, 447)
     assert nc(0.0, 1e-3, 5.0) == pytest.approx(expected, abs=1e-3)
     assert expected > (a + d) / 2
 

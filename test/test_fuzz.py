@@ -29,7 +29,6 @@ from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, PDFLCConfig
 from fjm_control.core.params import specs
 from fjm_control.core.reference import StepSchedule
-from fjm_control.core.shapers import StreamingShaper
 
 
 
@@ -355,8 +354,7 @@ class Replica:
 
 
 def shaper_replica(schedule):
-    shaper = StreamingShaper.from_design(SHAPER_CALIBRATED.shaper, SHAPER_CALIBRATED.wn, SHAPER_CALIBRATED.zeta,
-                                         1e-3)
+    shaper = SHAPER_CALIBRATED.streaming(1e-3)
     first = [True]
 
     def compute(ns, state, dt):

@@ -88,10 +88,12 @@ class NCFLCConfig:
     the ones the nodes and the offline loop use ``fjm_control.core.calibrated.NC_FLC_CALIBRATED``.
     """
 
-    alpha_range: float = spec(dataclasses.MISSING, 1e-9, 100.0, unit="rad", doc="alpha universe is [-range, range]")
+    alpha_range: float = spec(dataclasses.MISSING, 1e-9, 100.0, unit="rad",
+                              doc="alpha universe is [-range, range]")
     alpha_rate_range: float = spec(dataclasses.MISSING, 1e-9, 1e4, unit="rad/s",
                                    doc="dalpha/dt universe is [-range, range]")
-    voltage_range: float = spec(dataclasses.MISSING, 1e-9, 1e6, unit="V", doc="output universe is [-range, range]")
+    voltage_range: float = spec(dataclasses.MISSING, 1e-9, 1e6, unit="V",
+                                doc="output universe is [-range, range]")
     inner: float = spec(dataclasses.MISSING, 1e-3, 0.999, doc="NS/PS peak as a fraction of the range")
     outer: float = spec(dataclasses.MISSING, 1e-3, 1.0, doc="NB/PB shoulder start as a fraction of the range")
     sign: float = spec(1.0, -1.0, 1.0, doc="+1: PB output is a positive voltage; -1 reverses it")

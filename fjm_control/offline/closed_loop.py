@@ -18,6 +18,7 @@ import numpy as np
 
 from fjm_plant_sim.model import Plant, Profile, Sensor, profile
 
+from fjm_control.core import paper
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
 from fjm_control.core.reference import StepSchedule
@@ -55,7 +56,7 @@ def simulate(
     prof: Profile | str = "paper",
     duration: float = 5.0,
     dt: float = 1e-3,
-    step_deg: float = 50.0,
+    step_deg: float = paper.STEP_DEG,
     reference: Callable[[float], float] | None = None,
     pd: PDFLCConfig | None = None,
     nc: NCFLCConfig | None = None,
