@@ -277,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
         "nc_flc_score": nc_info["score_targets" if a.objective == "targets" else "score_paper"],
         "nc_flc_search": nc_info,
         "nc_flc_metrics": nc_m,
-        "shaper": {"name": shp.name, "wn": shp.wn, "zeta": shp.zeta},
+        "shaper": {"name": shp.shaper, "wn": shp.wn, "zeta": shp.zeta},
         "shaper_score": shp_s,
         "shaper_metrics": shp_m,
         "runtime_s": time.perf_counter() - t0,
