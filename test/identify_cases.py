@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from fjm_control.offline.closed_loop import ShaperConfig, simulate
+from fjm_control.core.shapers import ShaperConfig
+from fjm_control.offline.closed_loop import simulate
 
 ENCODER_Q = 2.0 * math.pi / 4096
 """srv02 publishes 4096-count encoder angles; Run.x is the true state, so quantise it."""

@@ -25,11 +25,10 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
 
-from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, PDFLCConfig
 from fjm_control.core.params import specs
 from fjm_control.core.reference import StepSchedule
-from fjm_control.core.shapers import StreamingShaper
 
 
 
@@ -355,8 +354,7 @@ class Replica:
 
 
 def shaper_replica(schedule):
-    shaper = StreamingShaper.from_design(SHAPER_CALIBRATED.name, SHAPER_CALIBRATED.wn, SHAPER_CALIBRATED.zeta,
-                                         1e-3)
+    shaper = SHAPER_CALIBRATED.streaming(1e-3)
     first = [True]
 
     def compute(ns, state, dt):
@@ -764,7 +762,8 @@ def test_reference_survives_malformed_samples(graph, tmp_path):
 
 
 def node_classes():
-    from fjm_control.nodes.mixer import MixerConfig, MixerNode
+    from fjm_control.core.mixer import MixerConfig
+    from fjm_control.nodes.mixer import MixerNode
     from fjm_control.nodes.nc_flc import NCFLCNode, NCFLCNodeConfig
     from fjm_control.nodes.pd_flc import PDFLCNode, PDFLCNodeConfig
     from fjm_control.nodes.reference import ReferenceConfig, ReferenceNode
@@ -774,7 +773,7 @@ def node_classes():
     return {
         "pd_flc": (PDFLCNode, [PDFLCNodeConfig, PDFLCConfig]),
         "nc_flc": (NCFLCNode, [NCFLCNodeConfig, NC_FLC_CALIBRATED]),
-        "zvdd_shaper": (ShaperNode, [ShaperNodeConfig]),
+        "zvdd_shaper": (ShaperNode, [ShaperNodeConfig, SHAPER_CALIBRATED]),
         "mixer": (MixerNode, [MixerConfig]),
         "reference": (ReferenceNode, [ReferenceConfig]),
         "plant_sim": (PlantSimNode, [PlantSimConfig]),

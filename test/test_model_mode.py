@@ -39,7 +39,7 @@ def test_model_mode_refuses_unbounded_or_unheld_loops() -> None:
     no_limit = dataclasses.replace(profile("srv02"), voltage_limit=None)
     with pytest.raises(ValueError, match="no voltage limit"):
         model_mode(no_limit)
-    from fjm_control.offline.calibrated import NC_FLC_CALIBRATED
+    from fjm_control.core.calibrated import NC_FLC_CALIBRATED
     with pytest.raises(ValueError, match="does not hold the hub"):
         model_mode("srv02", "pd_flc_flc", nc=NC_FLC_CALIBRATED)
     with pytest.raises(ValueError, match="unknown scheme"):

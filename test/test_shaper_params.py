@@ -12,7 +12,7 @@ import yaml
 
 from fjm_control.core.params import specs
 from fjm_control.io.shaper_params import shaper_params_yaml, write_params
-from fjm_control.offline.closed_loop import ShaperConfig
+from fjm_control.core.shapers import ShaperConfig
 from fjm_control.offline.shaper_ranking import rank_shapers, recommended
 
 from identify_cases import residual_rms
@@ -21,8 +21,6 @@ from identify_cases import residual_rms
 # --- parameter file ------------------------------------------------------------------------------
 
 def test_yaml_text_and_round_trip_into_node_config(tmp_path: Path) -> None:
-    from fjm_control.nodes.zvdd_shaper import ShaperNodeConfig
-
     text = shaper_params_yaml("zvdd", 18.5, 0.05)
     assert text == ("zvdd_shaper:\n  ros__parameters:\n    shaper: zvdd\n    wn: 18.5\n"
                     "    zeta: 0.05\n")
@@ -32,13 +30,10 @@ def test_yaml_text_and_round_trip_into_node_config(tmp_path: Path) -> None:
         doc = yaml.safe_load(path.read_text())
         params = doc["zvdd_shaper"]["ros__parameters"]
         assert isinstance(params["wn"], float) and isinstance(params["zeta"], float)
-        cfg = ShaperNodeConfig(**params)
+        cfg = ShaperConfig(**params)
         assert (cfg.shaper, cfg.wn, cfg.zeta) == (name, wn, zeta)
     assert path.read_text().startswith("# fjm identify\n# run 1\n")
-    node, offline = specs(ShaperNodeConfig), specs(ShaperConfig)
-    for key in ("wn", "zeta"):
-        assert (node[key].lo, node[key].hi) == (offline[key].lo, offline[key].hi)
-    assert node["shaper"].choices == offline["name"].choices
+    assert set(params) == set(specs(ShaperConfig))
 
 
 @pytest.mark.parametrize("name, wn, zeta, match", [

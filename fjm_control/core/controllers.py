@@ -4,7 +4,7 @@
 ``NCFLC`` (Section IV-B) maps the deflection and its rate to a voltage. Each
 is called once per sample with the sample period ``dt`` (s); neither reads a
 clock. Inputs must be finite (``ValueError`` otherwise) and the output is
-finite and within ``output_limit`` when one is set.
+finite and within ``output_limit`` when it is > 0.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 RATE_MODES = ("difference", "measured")
 
 
-def _limit(u: float, lim: float | None) -> float:
-    if lim is None:
+def _limit(u: float, lim: float) -> float:
+    if lim <= 0.0:
         return u
     return lim if u > lim else -lim if u < -lim else u
 
@@ -34,8 +34,7 @@ class PDFLCConfig:
     k3: float = spec(-985.0, -1e6, 1e6, unit="V", doc="output scaling from the normalised universe")
     rate: str = spec("difference", choices=RATE_MODES,
                      doc="de/dt from a backward difference of e, or -theta_dot measured")
-    output_limit: float | None = spec(None, 0.0, 1e6, unit="V", nullable=True,
-                                      doc="clamp on |u|; None = no clamp")
+    output_limit: float = spec(0.0, 0.0, 1e6, unit="V", doc="clamp on |u|; 0 = none")
 
     def __post_init__(self) -> None:
         check(self)
@@ -78,27 +77,31 @@ class PDFLC:
         else:
             de = 0.0 if self._e_prev is None else (e - self._e_prev) / dt
         self._e_prev = e
-        u = c.k3 * self._eval(c.k1 * e, c.k2 * de)
-        return u if c.output_limit is None else _limit(u, c.output_limit)
+        return _limit(c.k3 * self._eval(c.k1 * e, c.k2 * de), c.output_limit)
 
 
 @dataclasses.dataclass(frozen=True)
 class NCFLCConfig:
-    """Non-collocated FLC (Section IV-B): universes, set layout and rate estimate."""
+    """Non-collocated FLC (Section IV-B): universes, set layout and rate estimate.
 
-    alpha_range: float = spec(1.2, 1e-9, 100.0, unit="rad", doc="alpha universe is [-range, range]")
-    alpha_rate_range: float = spec(0.015, 1e-9, 1e4, unit="rad/s",
+    The universes and the set layout have no default: the paper's are :data:`NC_FLC_LITERAL`,
+    the ones the nodes and the offline loop use ``fjm_control.core.calibrated.NC_FLC_CALIBRATED``.
+    """
+
+    alpha_range: float = spec(dataclasses.MISSING, 1e-9, 100.0, unit="rad",
+                              doc="alpha universe is [-range, range]")
+    alpha_rate_range: float = spec(dataclasses.MISSING, 1e-9, 1e4, unit="rad/s",
                                    doc="dalpha/dt universe is [-range, range]")
-    voltage_range: float = spec(447.0, 1e-9, 1e6, unit="V", doc="output universe is [-range, range]")
-    inner: float = spec(1.0 / 3.0, 1e-3, 0.999, doc="NS/PS peak as a fraction of the range")
-    outer: float = spec(2.0 / 3.0, 1e-3, 1.0, doc="NB/PB shoulder start as a fraction of the range")
+    voltage_range: float = spec(dataclasses.MISSING, 1e-9, 1e6, unit="V",
+                                doc="output universe is [-range, range]")
+    inner: float = spec(dataclasses.MISSING, 1e-3, 0.999, doc="NS/PS peak as a fraction of the range")
+    outer: float = spec(dataclasses.MISSING, 1e-3, 1.0, doc="NB/PB shoulder start as a fraction of the range")
     sign: float = spec(1.0, -1.0, 1.0, doc="+1: PB output is a positive voltage; -1 reverses it")
     rate: str = spec("measured", choices=RATE_MODES,
                      doc="dalpha/dt measured, or a backward difference of alpha")
     rate_filter_tau: float = spec(0.0, 0.0, 10.0, unit="s",
                                   doc="first-order low-pass on the differenced rate; 0 = none")
-    output_limit: float | None = spec(None, 0.0, 1e6, unit="V", nullable=True,
-                                      doc="clamp on |u|; None = no clamp")
+    output_limit: float = spec(0.0, 0.0, 1e6, unit="V", doc="clamp on |u|; 0 = none")
 
     def __post_init__(self) -> None:
         check(self)
@@ -110,15 +113,16 @@ class NCFLCConfig:
             raise ValueError(f"NCFLCConfig.sign = {self.sign!r} must be -1 or +1")
 
 
-NC_FLC_LITERAL = NCFLCConfig()
+NC_FLC_LITERAL = NCFLCConfig(alpha_range=1.2, alpha_rate_range=0.015, voltage_range=447.0,
+                             inner=1.0 / 3.0, outer=2.0 / 3.0)
 """Universes exactly as printed in Section IV-B; evenly spaced breakpoints (Fig. 4 is missing)."""
 
 
 class NCFLC:
     """Non-collocated fuzzy controller: ``u = nc(alpha, dt, alpha_dot=None)`` in volts."""
 
-    def __init__(self, config: NCFLCConfig | None = None) -> None:
-        self.config = config if config is not None else NC_FLC_LITERAL
+    def __init__(self, config: NCFLCConfig) -> None:
+        self.config = config
         self._build()
         self._alpha_prev: float | None = None
         self._rate = 0.0
@@ -157,5 +161,4 @@ class NCFLC:
             rate = raw if tau <= 0.0 else self._rate + (raw - self._rate) * dt / (tau + dt)
         self._alpha_prev = alpha
         self._rate = rate
-        u = c.sign * self._eval(alpha, rate)
-        return u if c.output_limit is None else _limit(u, c.output_limit)
+        return _limit(c.sign * self._eval(alpha, rate), c.output_limit)

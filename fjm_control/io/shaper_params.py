@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fjm_control.offline.closed_loop import ShaperConfig
+from fjm_control.core.shapers import ShaperConfig
 from fjm_control.core.shapers import design
 
 _NODE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -26,9 +26,9 @@ def shaper_params_yaml(name: str, wn: float, zeta: float, *, node: str = "zvdd_s
                        comment: str | None = None) -> str:
     """ROS 2 parameter file text for ``zvdd_shaper``: ``shaper``, ``wn`` (rad/s), ``zeta``.
 
-    Values are checked against the node's declared ranges (``ShaperConfig`` carries the
-    same specs as ``nodes.zvdd_shaper.ShaperNodeConfig``: wn in [1e-3, 1e4] rad/s, zeta in
-    [0, 0.99]) and with ``shapers.design``; ValueError otherwise. Floats are written in
+    Values are checked against the node's declared ranges (``shapers.ShaperConfig``, the
+    node's parameters: wn in [1e-3, 1e4] rad/s, zeta in [0, 0.99], and ``shapers.design``);
+    ValueError otherwise. Floats are written in
     positional notation (``0.00001``, never ``1e-05``, which YAML 1.1 reads as a string)
     and always with a decimal point, so ROS declares them as doubles.
     """
