@@ -26,6 +26,17 @@ def _finite(name: str, value: float) -> float:
     return v
 
 
+def _degree(a: float, b: float, c: float, d: float, x: float) -> float:
+    """Membership of ``x`` in the trapezoid ``(a, b, c, d)``; 1 on a vertical edge's own point."""
+    if x < a or x > d:
+        return 0.0
+    if x < b:
+        return (x - a) / (b - a)
+    if x <= c:
+        return 1.0
+    return (d - x) / (d - c)
+
+
 @dataclass(frozen=True)
 class Trapezoid:
     """Trapezoidal membership function with feet ``a, d`` and shoulders ``b, c``.
@@ -49,13 +60,7 @@ class Trapezoid:
             )
 
     def __call__(self, x: float) -> float:
-        if x < self.a or x > self.d:
-            return 0.0
-        if x < self.b:
-            return (x - self.a) / (self.b - self.a)
-        if x <= self.c:
-            return 1.0
-        return (self.d - x) / (self.d - self.c)
+        return _degree(self.a, self.b, self.c, self.d, x)
 
     @property
     def points(self) -> tuple[float, float, float, float]:
@@ -144,15 +149,8 @@ def _segment(x0: float, y0: float, x1: float, y1: float) -> tuple[float, float]:
 
 
 def _clipped(mf: tuple[float, float, float, float], h: float, x: float) -> float:
-    a, b, c, d = mf
-    if x < a or x > d:
-        return 0.0
-    if x < b:
-        v = (x - a) / (b - a)
-    elif x <= c:
-        return h
-    else:
-        v = (d - x) / (d - c)
+    """``min(h, mf(x))`` for a level ``0 < h <= 1``."""
+    v = _degree(*mf, x)
     return v if v < h else h
 
 
@@ -217,20 +215,6 @@ def clipped_union_moments(
     return area, moment
 
 
-def _clip_at(a: float, b: float, c: float, d: float, h: float, x: float) -> float:
-    if x <= a:
-        return h if (x == a and a == b) else 0.0
-    if x >= d:
-        return h if (x == d and c == d) else 0.0
-    if x < b:
-        v = (x - a) / (b - a)
-        return v if v < h else h
-    if x <= c:
-        return h
-    v = (d - x) / (d - c)
-    return v if v < h else h
-
-
 def _piecewise(var: FuzzyVariable) -> tuple[list[float], list[tuple[tuple[int, float, float], ...]],
                                             list[tuple[int, ...]]]:
     """Breakpoints of a variable and, per interval, each non-zero term as ``slope * x + offset``.
@@ -289,18 +273,16 @@ def _min_pair_moments(
             if lo < v < hi:
                 pts.append(v)
     pts.sort()
-    sa, sb, sc, sd = s
-    ta, tb, tc, td = t
     area = 0.0
     moment = 0.0
     x0 = pts[0]
-    f0 = _clip_at(sa, sb, sc, sd, hs, x0) if x0 > sa else (hs if sa == sb else 0.0)
-    g0 = _clip_at(ta, tb, tc, td, ht, x0) if x0 > ta else (ht if ta == tb else 0.0)
+    f0 = _clipped(s, hs, x0)
+    g0 = _clipped(t, ht, x0)
     for x1 in pts[1:]:
         if x1 <= x0:
             continue
-        f1 = _clip_at(sa, sb, sc, sd, hs, x1) if x1 < sd else (hs if sc == sd else 0.0)
-        g1 = _clip_at(ta, tb, tc, td, ht, x1) if x1 < td else (ht if tc == td else 0.0)
+        f1 = _clipped(s, hs, x1)
+        g1 = _clipped(t, ht, x1)
         d0 = f0 - g0
         d1 = f1 - g1
         if d0 * d1 < 0.0:
