@@ -12,11 +12,12 @@ controller built on it commands zero instead of failing.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 
 def _finite(name: str, value: float) -> float:
@@ -340,24 +341,83 @@ def _overlap_data(
     return (s, t)
 
 
-_CELLS: dict = {}
-"""Compiled cell evaluators by (rule base, no-fire output): a rule base is compiled once."""
+COMPILE_CACHE_SIZE = 8
+"""Rule bases whose compiled form is kept, least recently used dropped first.
+
+Each live retune of an FLC builds a new rule base; the bound keeps a long
+session of retunes at a fixed memory cost (an evicted rule base is compiled
+again, to the same code, when it comes back).
+"""
 
 
 def _r(v: float) -> str:
     return repr(float(v))
 
 
+def _aggregate_lines(terms: list, live: Sequence[int]) -> list[str]:
+    """Source of the aggregate integrator: ``area`` and first moment ``mom`` from levels ``h<k>``.
+
+    Inclusion-exclusion over neighbour-only output sets, ``max(f, g) = f + g -
+    min(f, g)``: each clipped set in closed form (:func:`_trapezoid_poly`),
+    minus each neighbour overlap (:func:`_overlap_data`), in closed form for
+    edge type and by :func:`_min_pair_moments` otherwise. ``live`` holds the
+    sets whose level can be non-zero; the others contribute nothing and are
+    left out. :meth:`Mamdani.moments` and every compiled input cell run this.
+    """
+    lines = ["area = 0.0", "mom = 0.0"]
+    for k in sorted(live):
+        w, r2, m0, m1, m2, edge = terms[k]
+        h = f"h{k}"
+        lines += [f"if {h} > 0.0:",
+                  f"    area += {h} * ({_r(w)} - {h} * {_r(r2)})",
+                  f"    mom += {h} * ({_r(m0)} - {h} * ({_r(m1)} - {h} * {_r(m2)}))"]
+        if edge is None or (k - 1) not in live:
+            continue
+        p = f"h{k - 1}"
+        lines.append(f"    if {p} > 0.0:")
+        if len(edge) == 2:
+            s, t = (f"({', '.join(_r(v) for v in shape)})" for shape in edge)
+            lines += [f"        da, dm = _min_pair_moments({s}, {p}, {t}, {h})",
+                      "        area -= da",
+                      "        mom -= dm"]
+            continue
+        lo, hi, wr, wf, ys, apex = edge
+        lines += [f"        hm = {h} if {h} < {p} else {p}",
+                  f"        if {_r(ys)} <= hm:",
+                  f"            da = {_r(0.5 * (hi - lo) * ys)}",
+                  "            area -= da",
+                  f"            mom -= da * {_r(apex)}",
+                  "        else:",
+                  f"            x1 = {_r(lo)} + hm * {_r(wr)}",
+                  f"            x2 = {_r(hi)} - hm * {_r(wf)}",
+                  f"            w1 = x1 - {_r(lo)}",
+                  f"            w3 = {_r(hi)} - x2",
+                  "            area -= hm * (0.5 * w1 + (x2 - x1) + 0.5 * w3)",
+                  f"            mom -= hm * (w1 * ({_r(lo)} + 2.0 * x1) / 6.0 + (x2 - x1) * (x1 + x2) / 2.0"
+                  f" + w3 * (2.0 * x2 + {_r(hi)}) / 6.0)"]
+    return lines
+
+
+def _compile_moments(terms: list) -> Callable[..., tuple[float, float]]:
+    """``moments(h0, ..., h{n-1}) -> (area, moment)``: :func:`_aggregate_lines` with every set live."""
+    n = len(terms)
+    src = [f"def _moments({', '.join(f'h{k}' for k in range(n))}):",
+           *("    " + line for line in _aggregate_lines(terms, range(n))),
+           "    return area, mom"]
+    ns: dict = {"_min_pair_moments": _min_pair_moments}
+    exec(compile("\n".join(src), "<fjm_control.core.fuzzy moments>", "exec"), ns)
+    return ns["_moments"]
+
+
 def _compile_cells(pieces: list, grid: list, terms: list, no_fire: float) -> list[list] | None:
     """Straight-line evaluators, one per cell of the two inputs' piecewise-linear intervals.
 
     Inside a cell every membership is one known linear function of its input and
-    the rules that can fire are known, so levels, the clipped-trapezoid moments
-    and the neighbour overlaps (all of edge type, see :func:`_overlap_data`) are
-    written out as plain arithmetic. Returns None when a layout needs the
-    general path (interior vertical edges, overlaps that are not edge type).
+    the rules that can fire are known, so the levels are written out as plain
+    arithmetic followed by :func:`_aggregate_lines` for the sets that can fire.
+    Returns None when an input has an interior vertical edge (the general path).
     """
-    if any(any(c) for _, _, c in pieces) or any(e is not None and len(e) == 2 for *_, e in terms):
+    if any(any(c) for _, _, c in pieces):
         return None
     (_, p0, _), (_, p1, _) = pieces
     src = []
@@ -385,37 +445,53 @@ def _compile_cells(pieces: list, grid: list, terms: list, no_fire: float) -> lis
                 for w in ws[1:]:
                     body.append(f"    w = {w}")
                     body.append(f"    if w > h{k}: h{k} = w")
-            body.append("    area = 0.0")
-            body.append("    mom = 0.0")
-            for k in sorted(cands):
-                w, r2, m0, m1, m2, edge = terms[k]
-                body.append(f"    if h{k} > 0.0:")
-                body.append(f"        area += h{k} * ({_r(w)} - h{k} * {_r(r2)})")
-                body.append(f"        mom += h{k} * ({_r(m0)} - h{k} * ({_r(m1)} - h{k} * {_r(m2)}))")
-                if edge is not None and (k - 1) in cands:
-                    lo, hi, wr, wf, ys, apex = edge
-                    body.append(f"        if h{k - 1} > 0.0:")
-                    body.append(f"            hm = h{k} if h{k} < h{k - 1} else h{k - 1}")
-                    body.append(f"            if {_r(ys)} <= hm:")
-                    body.append(f"                da = {_r(0.5 * (hi - lo) * ys)}")
-                    body.append("                area -= da")
-                    body.append(f"                mom -= da * {_r(apex)}")
-                    body.append("            else:")
-                    body.append(f"                x1 = {_r(lo)} + hm * {_r(wr)}")
-                    body.append(f"                x2 = {_r(hi)} - hm * {_r(wf)}")
-                    body.append(f"                w1 = x1 - {_r(lo)}")
-                    body.append(f"                w3 = {_r(hi)} - x2")
-                    body.append("                area -= hm * (0.5 * w1 + (x2 - x1) + 0.5 * w3)")
-                    body.append(f"                mom -= hm * (w1 * ({_r(lo)} + 2.0 * x1) / 6.0 + (x2 - x1) * (x1 + x2) / 2.0"
-                                f" + w3 * (2.0 * x2 + {_r(hi)}) / 6.0)")
+            body.extend("    " + line for line in _aggregate_lines(terms, cands))
             body.append(f"    return mom / area if area > 0.0 else {_r(no_fire)}")
             src.append("\n".join(body))
-    ns: dict = {}
+    ns: dict = {"_min_pair_moments": _min_pair_moments}
     exec(compile("\n\n".join(src), "<fjm_control.core.fuzzy cells>", "exec"), ns)
     cells = [[None] * len(p1) for _ in p0]
     for i0, i1, fn in names:
         cells[i0][i1] = ns[fn]
     return cells
+
+
+@dataclass(frozen=True)
+class _Compiled:
+    """What :class:`Mamdani` derives from a rule base; built once per rule base (:func:`_compile`)."""
+
+    inputs: list
+    pieces: list
+    table: dict
+    grid: list
+    out_shapes: list
+    pairwise: bool
+    moments: Callable[..., tuple[float, float]] | None
+    cells: list[list] | None
+
+
+@functools.lru_cache(maxsize=COMPILE_CACHE_SIZE)
+def _compile(rulebase: RuleBase, no_fire: float) -> _Compiled:
+    inputs = [(var.name, var.lo, var.hi, [mf.points for _, mf in var.terms]) for var in rulebase.inputs]
+    pieces = [_piecewise(var) for var in rulebase.inputs]
+    rows: dict[tuple[int, ...], list[int]] = {}
+    for rule in rulebase.rules:
+        key = tuple(var.index(t) for var, t in zip(rulebase.inputs, rule.antecedents))
+        rows.setdefault(key, []).append(rulebase.output.index(rule.consequent))
+    table = {k: tuple(v) for k, v in rows.items()}
+    two = len(rulebase.inputs) == 2
+    grid = [[table.get((i, j), ()) for j in range(len(rulebase.inputs[1].terms))]
+            for i in range(len(rulebase.inputs[0].terms))] if two else []
+    shapes = [mf.points for _, mf in rulebase.output.terms]
+    pairwise = _pairwise_only(shapes)
+    moments = cells = None
+    if pairwise:
+        edges = [None, *(_overlap_data(s, t) for s, t in zip(shapes, shapes[1:]))]
+        terms = [(*_trapezoid_poly(*shape), edge) for shape, edge in zip(shapes, edges)]
+        moments = _compile_moments(terms)
+        if two:
+            cells = _compile_cells(pieces, grid, terms, no_fire)
+    return _Compiled(inputs, pieces, table, grid, shapes, pairwise, moments, cells)
 
 
 class Mamdani:
@@ -426,43 +502,29 @@ class Mamdani:
     A non-finite input raises ``ValueError``.
 
     When the output sets overlap only with their neighbours (every partition
-    in this package), the aggregate's moments follow from inclusion-exclusion,
-    ``max(f, g) = f + g - min(f, g)``, with each term in closed form; other
-    layouts use the general envelope integration of :func:`clipped_union_moments`.
-    Two-input rule bases of that kind are also compiled into one straight-line
-    evaluator per input cell (:func:`_compile_cells`), equal bit for bit to the
-    interpreted path and about three times faster.
+    in this package), the aggregate's moments come from one integrator,
+    :func:`_aggregate_lines`, compiled into :meth:`moments` and, for two-input
+    rule bases, into one straight-line evaluator per input cell
+    (:func:`_compile_cells`); other layouts use the general envelope
+    integration of :func:`clipped_union_moments`. The last
+    :data:`COMPILE_CACHE_SIZE` rule bases stay compiled.
     """
 
     def __init__(self, rulebase: RuleBase, *, no_fire_output: float = 0.0) -> None:
         self.rulebase = rulebase
         self.no_fire_output = _finite("no_fire_output", no_fire_output)
-        self._inputs = [
-            (var.name, var.lo, var.hi, [mf.points for _, mf in var.terms]) for var in rulebase.inputs
-        ]
-        self._pieces = [_piecewise(var) for var in rulebase.inputs]
-        table: dict[tuple[int, ...], list[int]] = {}
-        for rule in rulebase.rules:
-            key = tuple(var.index(t) for var, t in zip(rulebase.inputs, rule.antecedents))
-            table.setdefault(key, []).append(rulebase.output.index(rule.consequent))
-        self._table = {k: tuple(v) for k, v in table.items()}
-        self._out_shapes = [mf.points for _, mf in rulebase.output.terms]
-        self._n_out = len(self._out_shapes)
-        self._pairwise = _pairwise_only(self._out_shapes)
+        c = _compile(rulebase, self.no_fire_output)
+        self._inputs = c.inputs
+        self._pieces = c.pieces
+        self._table = c.table
+        self._grid = c.grid
+        self._out_shapes = c.out_shapes
+        self._n_out = len(c.out_shapes)
+        self._pairwise = c.pairwise
+        self._moments = c.moments
+        self._cells = c.cells
         self._fast2 = len(rulebase.inputs) == 2
-        self._grid = [[self._table.get((i, j), ()) for j in range(len(rulebase.inputs[1].terms))]
-                      for i in range(len(rulebase.inputs[0].terms))] if self._fast2 else []
-        shapes = self._out_shapes
-        edges: list[tuple | None] = [None]
-        for s, t in zip(shapes, shapes[1:]):
-            edges.append(_overlap_data(s, t))
-        self._terms = [(*_trapezoid_poly(*shape), edge) for shape, edge in zip(shapes, edges)]
-        self._cells = None
-        if self._fast2 and self._pairwise:
-            key = (rulebase, self.no_fire_output)
-            if key not in _CELLS:
-                _CELLS[key] = _compile_cells(self._pieces, self._grid, self._terms, self.no_fire_output)
-            self._cells = _CELLS[key]
+        if self._cells is not None:
             (_, lo0, hi0, _), (_, lo1, hi1, _) = self._inputs
             self._clamp0 = (lo0, hi0, self._pieces[0][0])
             self._clamp1 = (lo1, hi1, self._pieces[1][0])
@@ -526,36 +588,11 @@ class Mamdani:
 
     def moments(self, levels: Sequence[float]) -> tuple[float, float]:
         """Exact area and first moment of the aggregate for the given term levels."""
-        if not self._pairwise:
+        if len(levels) != self._n_out:
+            raise ValueError(f"expected {self._n_out} levels, got {len(levels)}")
+        if self._moments is None:
             return clipped_union_moments(self._out_shapes, levels)
-        area = 0.0
-        moment = 0.0
-        h_prev = 0.0
-        for h, (w, r2, m0, m1, m2, edge) in zip(levels, self._terms):
-            if h > 0.0:
-                area += h * (w - h * r2)
-                moment += h * (m0 - h * (m1 - h * m2))
-                if h_prev > 0.0 and edge is not None:
-                    hm = h if h < h_prev else h_prev
-                    if len(edge) == 2:
-                        da, dm = _min_pair_moments(edge[0], h_prev, edge[1], h)
-                    else:
-                        lo, hi, wr, wf, ys, apex_moment = edge
-                        if ys <= hm:
-                            da = 0.5 * (hi - lo) * ys
-                            dm = da * apex_moment
-                        else:
-                            x1 = lo + hm * wr
-                            x2 = hi - hm * wf
-                            w1 = x1 - lo
-                            w3 = hi - x2
-                            da = hm * (0.5 * w1 + (x2 - x1) + 0.5 * w3)
-                            dm = hm * (w1 * (lo + 2.0 * x1) / 6.0 + (x2 - x1) * (x1 + x2) / 2.0
-                                       + w3 * (2.0 * x2 + hi) / 6.0)
-                    area -= da
-                    moment -= dm
-            h_prev = h
-        return area, moment
+        return self._moments(*levels)
 
     def __call__(self, *x: float) -> float:
         if self._fast2 and len(x) == 2:
