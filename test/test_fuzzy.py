@@ -17,14 +17,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fjm_control.core.fuzzy import (
+    COMPILE_CACHE_SIZE,
     FuzzyVariable,
     Mamdani,
     Rule,
     RuleBase,
     Trapezoid,
+    _compile,
     clipped_union_moments,
     triangle,
 )
+from fjm_control.core.controllers import NCFLC
 from fjm_control.core.rulebases import (
     NC_FLC_TABLE,
     PD_FLC_RULES,
@@ -597,3 +600,50 @@ def test_layouts_the_cells_cannot_express_use_the_interpreted_path():
     eng = Mamdani(rb)
     assert eng._cells is None
     assert eng(0.0, -1.0) == eng(-0.5, -1.0)
+
+
+def test_moments_needs_one_level_per_output_set(pd):
+    with pytest.raises(ValueError, match="expected 5 levels"):
+        pd.moments([0.5] * 4)
+    with pytest.raises(ValueError, match="expected 5 levels"):
+        pd.moments([0.5] * 6)
+
+
+# ---------------------------------------------------------------- compile cache
+
+
+def _compiled_entries():
+    return _compile.cache_info().currsize
+
+
+def test_fifty_retunes_keep_the_compile_cache_bounded_and_results_identical():
+    assert 1 <= COMPILE_CACHE_SIZE < 50
+    probe = [(0.3, 0.004, 0.1), (-0.05, 0.011, 0.5), (1.5, -0.02, 2.0), (0.0, 0.0, 0.0)]
+    nc = NCFLC()
+    first = [nc(a, 1e-3, r) for a, r, _ in probe]
+    seen = {}
+    for n in range(50):
+        nc.retune(voltage_range=100.0 + n)
+        seen[n] = [nc(a, 1e-3, r) for a, r, _ in probe]
+        assert _compiled_entries() <= COMPILE_CACHE_SIZE
+    for n in (0, 17, 49):
+        nc.retune(voltage_range=100.0 + n)
+        assert [nc(a, 1e-3, r) for a, r, _ in probe] == seen[n]
+    nc.retune(voltage_range=447.0)
+    assert [nc(a, 1e-3, r) for a, r, _ in probe] == first
+    assert _compiled_entries() <= COMPILE_CACHE_SIZE
+
+
+def test_engine_rebuilt_after_eviction_equals_the_first_build_exactly():
+    rb = nc_flc_rulebase(0.0975, 8.56, 221.0, 0.654, 0.778)
+    before = Mamdani(rb)
+    for n in range(COMPILE_CACHE_SIZE + 1):
+        Mamdani(nc_flc_rulebase(*NC_RANGES[:2], 300.0 + n))
+    after = Mamdani(rb)
+    assert after._cells is not before._cells
+    rng = random.Random(13)
+    for _ in range(2000):
+        x = (rng.uniform(-0.15, 0.15), rng.uniform(-12.0, 12.0))
+        assert after(*x) == before(*x)
+        lv = before.levels(*x)
+        assert after.moments(lv) == before.moments(lv)
