@@ -155,35 +155,27 @@ def _clipped(mf: tuple[float, float, float, float], h: float, x: float) -> float
     return v if v < h else h
 
 
-def clipped_union_moments(
-    shapes: Sequence[tuple[float, float, float, float]], levels: Sequence[float]
+def _envelope_moments(
+    active: Sequence[tuple[tuple[float, float, float, float], float]], pick: Callable
 ) -> tuple[float, float]:
-    """Exact area and first moment of ``max_k min(levels[k], shapes[k](u))``.
+    """Exact area and first moment of ``pick_k min(h_k, shape_k(u))`` over ``(shape_k, h_k)`` in ``active``.
 
-    Between consecutive vertices of the clipped shapes every shape is linear,
-    so the upper envelope is linear except where two shapes cross; those
-    crossings are added as breakpoints and each piece is integrated exactly.
+    ``pick`` is ``max`` (the union: zero only where no shape is non-zero) or
+    ``min`` (the intersection: zero wherever one shape is). Between consecutive
+    vertices of the clipped shapes every shape is linear, so the envelope is
+    linear except where two shapes cross; those crossings are added as
+    breakpoints and each piece is integrated exactly. Levels must be in (0, 1].
     """
-    active = [(s, h) for s, h in zip(shapes, levels) if h > 0.0]
-    if not active:
-        return 0.0, 0.0
-    if len(active) == 1:
-        (a, b, c, d), h = active[0]
-        p = a + h * (b - a)
-        q = d - h * (d - c)
-        a1, m1 = _segment(a, 0.0, p, h)
-        a2, m2 = _segment(p, h, q, h)
-        a3, m3 = _segment(q, h, d, 0.0)
-        return a1 + a2 + a3, m1 + m2 + m3
     xs: set[float] = set()
     for (a, b, c, d), h in active:
         xs.update((a, a + h * (b - a), d - h * (d - c), d))
     grid = sorted(xs)
+    need = len(active) if pick is min else 1
     area = 0.0
     moment = 0.0
     for xl, xr in zip(grid, grid[1:]):
         cover = [(s, h) for s, h in active if s[0] <= xl and xr <= s[3]]
-        if not cover:
+        if len(cover) < need:
             continue
         if len(cover) == 1:
             s, h = cover[0]
@@ -204,16 +196,23 @@ def clipped_union_moments(
         pts.sort()
         w = xr - xl
         prev_x = xl
-        prev_y = max(left)
+        prev_y = pick(left)
         for x in pts[1:]:
             f = (x - xl) / w
-            y = max(lv + f * (rv - lv) for lv, rv in zip(left, right))
+            y = pick(lv + f * (rv - lv) for lv, rv in zip(left, right))
             if x > prev_x:
                 da, dm = _segment(prev_x, prev_y, x, y)
                 area += da
                 moment += dm
             prev_x, prev_y = x, y
     return area, moment
+
+
+def clipped_union_moments(
+    shapes: Sequence[tuple[float, float, float, float]], levels: Sequence[float]
+) -> tuple[float, float]:
+    """Exact area and first moment of ``max_k min(levels[k], shapes[k](u))``, levels in [0, 1]."""
+    return _envelope_moments([(s, h) for s, h in zip(shapes, levels) if h > 0.0], max)
 
 
 def _piecewise(var: FuzzyVariable) -> tuple[list[float], list[tuple[tuple[int, float, float], ...]],
@@ -263,48 +262,8 @@ def _min_pair_moments(
     s: tuple[float, float, float, float], hs: float,
     t: tuple[float, float, float, float], ht: float,
 ) -> tuple[float, float]:
-    """Exact area and moment of ``min`` of two clipped shapes over their overlap."""
-    lo = s[0] if s[0] > t[0] else t[0]
-    hi = s[3] if s[3] < t[3] else t[3]
-    if hi <= lo:
-        return 0.0, 0.0
-    pts = [lo, hi]
-    for a, b, c, d, h in (s + (hs,), t + (ht,)):
-        for v in (a + h * (b - a), d - h * (d - c)):
-            if lo < v < hi:
-                pts.append(v)
-    pts.sort()
-    area = 0.0
-    moment = 0.0
-    x0 = pts[0]
-    f0 = _clipped(s, hs, x0)
-    g0 = _clipped(t, ht, x0)
-    for x1 in pts[1:]:
-        if x1 <= x0:
-            continue
-        f1 = _clipped(s, hs, x1)
-        g1 = _clipped(t, ht, x1)
-        d0 = f0 - g0
-        d1 = f1 - g1
-        if d0 * d1 < 0.0:
-            xm = x0 + (x1 - x0) * d0 / (d0 - d1)
-            ym = f0 + (f1 - f0) * (xm - x0) / (x1 - x0)
-            y0 = f0 if f0 < g0 else g0
-            w = xm - x0
-            area += 0.5 * (y0 + ym) * w
-            moment += w * (x0 * (2.0 * y0 + ym) + xm * (y0 + 2.0 * ym)) / 6.0
-            y1 = f1 if f1 < g1 else g1
-            w = x1 - xm
-            area += 0.5 * (ym + y1) * w
-            moment += w * (xm * (2.0 * ym + y1) + x1 * (ym + 2.0 * y1)) / 6.0
-        else:
-            y0 = f0 if f0 < g0 else g0
-            y1 = f1 if f1 < g1 else g1
-            w = x1 - x0
-            area += 0.5 * (y0 + y1) * w
-            moment += w * (x0 * (2.0 * y0 + y1) + x1 * (y0 + 2.0 * y1)) / 6.0
-        x0, f0, g0 = x1, f1, g1
-    return area, moment
+    """Exact area and moment of ``min`` of two shapes clipped at levels in (0, 1]."""
+    return _envelope_moments(((s, hs), (t, ht)), min)
 
 
 def _trapezoid_poly(a: float, b: float, c: float, d: float) -> tuple[float, float, float, float, float]:
