@@ -281,7 +281,7 @@ def _trapezoid_poly(a: float, b: float, c: float, d: float) -> tuple[float, floa
 def _overlap_data(
     s: tuple[float, float, float, float], t: tuple[float, float, float, float]
 ) -> tuple | None:
-    """What :meth:`Mamdani.moments` needs to subtract ``min(f_s, f_t)`` of neighbours s, t.
+    """What :func:`_aggregate_lines` needs to subtract ``min(f_s, f_t)`` of neighbours s, t.
 
     None when the supports do not overlap. When the overlap ``[lo, hi]`` lies
     on the falling edge of ``s`` and the rising edge of ``t`` (every 50 %
