@@ -431,6 +431,7 @@ class _Compiled:
 
 @functools.lru_cache(maxsize=COMPILE_CACHE_SIZE)
 def _compile(rulebase: RuleBase, no_fire: float) -> _Compiled:
+    """Tables, fuzzification pieces and generated code of ``rulebase``; the last few kept."""
     inputs = [(var.name, var.lo, var.hi, [mf.points for _, mf in var.terms]) for var in rulebase.inputs]
     pieces = [_piecewise(var) for var in rulebase.inputs]
     rows: dict[tuple[int, ...], list[int]] = {}
