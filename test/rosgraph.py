@@ -123,7 +123,7 @@ class Probe:
         import rclpy
         from rclpy.context import Context
 
-        from fjm_control.ros.common import make_executor
+        from fjm_control.ros.spin import make_executor
 
         self.rclpy = rclpy
         self.context = Context()

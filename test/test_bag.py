@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
+from fjm_control.core.messages import schedule_data
 from fjm_control.io.bag import BagError, BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC, read_bag
 from fjm_control.offline.closed_loop import simulate
 from fjm_control.offline.evaluation import scheme_metrics
@@ -21,12 +22,6 @@ T0_NS = 1_765_000_000_123_456_789
 METRIC_KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_deflection_deg")
 
 
-def _schedule_data(sch: StepSchedule) -> list[float]:
-    times = (0.0, *sch.times) if sch.times[0] > 0.0 else sch.times
-    values = (sch.initial, *sch.values) if len(times) > len(sch.times) else sch.values
-    return [v for pair in zip(times, values) for v in pair]
-
-
 def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap",
               schedule: StepSchedule | None = None, skip: set[int] = frozenset()) -> StepSchedule:
     """An offline closed-loop run written as the graph would publish it; returns the schedule used."""
@@ -36,7 +31,7 @@ def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap"
     w.add_topic(REFERENCE, "std_msgs/msg/Float64MultiArray", [LATCHED_QOS_SPEC])
     for topic in (JOINT_STATES, CMD_PREFIX + "pd_flc", CMD_PREFIX + "nc_flc", VOLTAGE_CMD, REFERENCE_SHAPED):
         w.add_topic(topic, "sensor_msgs/msg/JointState", [LOOP_QOS_SPEC])
-    w.write(REFERENCE, t0_ns - 1000, w.multi_array(_schedule_data(sch), [("step", 1, 2), ("pair", 2, 2)]))
+    w.write(REFERENCE, t0_ns - 1000, w.multi_array(schedule_data(sch), [("step", 1, 2), ("pair", 2, 2)]))
     for k in range(n):
         if k in skip:
             continue
@@ -162,7 +157,7 @@ def _ros2_bag_record(path: pathlib.Path, run, distro: str, storage: str, rng: np
         return T[js](header=header(ns), name=names, position=f(pos), velocity=f(vel), effort=f(eff))
 
     events = []
-    sch = _schedule_data(StepSchedule((T0_NS * 1e-9,), (run.reference[0],)))
+    sch = schedule_data(StepSchedule((T0_NS * 1e-9,), (run.reference[0],)))
     layout = T["std_msgs/msg/MultiArrayLayout"](dim=[], data_offset=0)
     events.append((T0_NS - 10**7, REFERENCE, T["std_msgs/msg/Float64MultiArray"](layout=layout,
                                                                                data=np.array(sch))))

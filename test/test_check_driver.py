@@ -12,7 +12,7 @@ import pytest
 from rosgraph import BIN, Probe, env_for
 
 from fjm_control.tools import check_driver as cd
-from fjm_control.ros.common import BadMessage, read_command
+from fjm_control.core.messages import BadMessage, read_command
 from fjm_plant_sim.device import DriverCore, Guard, SimulatedDevice, SimulatedDeviceConfig
 
 BROKEN = pathlib.Path(__file__).parent / "broken_drivers"
@@ -251,7 +251,8 @@ def test_each_broken_driver_fails_exactly_its_clauses(name, domain, tmp_path):
 def test_the_checker_refuses_while_another_node_commands(domain, tmp_path):
     from sensor_msgs.msg import JointState
 
-    from fjm_control.ros.common import LOOP_QOS, VOLTAGE_CMD
+    from fjm_control.core.topics import VOLTAGE_CMD
+    from fjm_control.ros.qos import LOOP_QOS
 
     env = env_for(domain, tmp_path)
     probe = Probe(domain)

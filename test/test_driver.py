@@ -141,7 +141,10 @@ class Bench:
     def __init__(self, domain):
         from sensor_msgs.msg import JointState
 
-        from fjm_control.ros.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, hub_message, stamp_ns
+        from fjm_control.core.messages import stamp_ns
+        from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
+        from fjm_control.ros.messages import hub_message
+        from fjm_control.ros.qos import LOOP_QOS
 
         self.probe = Probe(domain)
         self.samples = []

@@ -14,7 +14,7 @@ from rosgraph import BIN, env_for, new_domain
 SELF_INTERRUPTING = textwrap.dedent("""
     import os, signal
     os.kill(os.getpid(), signal.SIGINT)
-    from fjm_control.ros.common import run_node
+    from fjm_control.ros.spin import run_node
 
     def factory():
         raise SystemExit("the node was built after the signal")

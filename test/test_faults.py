@@ -134,9 +134,11 @@ class Recorder:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from fjm_control.ros import common
+        from fjm_control.core.messages import stamp_ns
+        from fjm_control.core.topics import JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
+        from fjm_control.ros.qos import LATCHED_QOS
 
-        self.stamp_ns = common.stamp_ns
+        self.stamp_ns = stamp_ns
         deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
         self.js: list[tuple[int, float, float]] = []
@@ -144,14 +146,14 @@ class Recorder:
         self.cmds: dict[str, dict[int, tuple[float, float, int]]] = {"vcmd": {}, "pd": {}, "nc": {}, "shaped": {}}
         self.schedules: list[tuple[float, list[float]]] = []
         node = probe.node
-        node.create_subscription(JointState, common.JOINT_STATES, self.on_js, deep)
-        for key, topic, field in (("vcmd", common.VOLTAGE_CMD, "effort"), ("pd", "/fjm/cmd/pd_flc", "effort"),
+        node.create_subscription(JointState, JOINT_STATES, self.on_js, deep)
+        for key, topic, field in (("vcmd", VOLTAGE_CMD, "effort"), ("pd", "/fjm/cmd/pd_flc", "effort"),
                                   ("nc", "/fjm/cmd/nc_flc", "effort"),
-                                  ("shaped", common.REFERENCE_SHAPED, "position")):
+                                  ("shaped", REFERENCE_SHAPED, "position")):
             node.create_subscription(JointState, topic, self.listener(key, field), deep)
-        node.create_subscription(Float64MultiArray, common.REFERENCE,
+        node.create_subscription(Float64MultiArray, REFERENCE,
                                  lambda m: self.schedules.append((time.monotonic(), list(m.data))),
-                                 common.LATCHED_QOS)
+                                 LATCHED_QOS)
 
     def on_js(self, msg) -> None:
         ns = self.stamp_ns(msg.header.stamp)
@@ -455,7 +457,7 @@ def test_a_restarted_shaper_carries_on_from_the_current_reference(tmp_path, monk
     import rclpy
     from sensor_msgs.msg import JointState
 
-    from fjm_control.ros.common import schedule_message
+    from fjm_control.ros.messages import schedule_message
     from fjm_control.nodes.zvdd_shaper import ShaperNode
     from fjm_control.core.reference import StepSchedule
 

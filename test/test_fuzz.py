@@ -27,9 +27,13 @@ from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
 
 from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, PDFLCConfig
+from fjm_control.core.messages import stamp_ns
 from fjm_control.core.params import specs
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.shapers import StreamingShaper
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
+from fjm_control.ros.messages import schedule_message
+from fjm_control.ros.qos import LATCHED_QOS, LOOP_QOS
 
 
 
@@ -107,13 +111,11 @@ def graph(tmp_path):
 
 
 def ros():
-    """The message modules, imported late (rclpy is initialised by the probe)."""
+    """The message classes, imported late (rclpy is initialised by the probe)."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.ros import common
-
-    return JointState, Float64MultiArray, common
+    return JointState, Float64MultiArray
 
 
 def deep_qos():
@@ -376,15 +378,15 @@ def shaper_replica(schedule):
 def test_sample_readers_survive_malformed_samples(graph, tmp_path):
     """pd_flc (schedule), pd_flc_is (shaped reference, waits for it), zvdd_shaper and nc_flc on one
     stream of malformed plant samples; plus malformed shaped references and schedules."""
-    JointState, Float64MultiArray, common = ros()
+    JointState, Float64MultiArray = ros()
     probe, procs = graph
     node = probe.node
-    js_pub = node.create_publisher(JointState, common.JOINT_STATES, common.LOOP_QOS)
-    shaped_pub = node.create_publisher(JointState, "/fjm/fuzz_shaped", common.LOOP_QOS)
-    sched_pub = node.create_publisher(Float64MultiArray, common.REFERENCE, common.LATCHED_QOS)
+    js_pub = node.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
+    shaped_pub = node.create_publisher(JointState, "/fjm/fuzz_shaped", LOOP_QOS)
+    sched_pub = node.create_publisher(Float64MultiArray, REFERENCE, LATCHED_QOS)
     t0 = wall_ns()
     schedule = StepSchedule(tuple(t0 * 1e-9 + t for t in (0.3, 0.8, 1.4, 2.2)), (0.5, -1.0, 2.0, 0.3))
-    sched_pub.publish(common.schedule_message(schedule))
+    sched_pub.publish(schedule_message(schedule))
     outputs = {"pd_flc": [], "pd_flc_is": [], "zvdd_shaper": [], "nc_flc": []}
     bad_out = []
     subs = []
@@ -395,12 +397,12 @@ def test_sample_readers_survive_malformed_samples(graph, tmp_path):
             if list(msg.name) != ["hub"] or len(vals) != 1 or not math.isfinite(vals[0]):
                 bad_out.append((name, msg))
                 return
-            outputs[name].append((common.stamp_ns(msg.header.stamp), vals[0]))
+            outputs[name].append((stamp_ns(msg.header.stamp), vals[0]))
         subs.append(node.create_subscription(JointState, topic, cb, deep_qos()))
 
     listen("pd_flc", "/fjm/cmd/pd_flc", "effort")
     listen("pd_flc_is", "/fjm/cmd/pd_flc_is", "effort")
-    listen("zvdd_shaper", common.REFERENCE_SHAPED, "position")
+    listen("zvdd_shaper", REFERENCE_SHAPED, "position")
     listen("nc_flc", "/fjm/cmd/nc_flc", "effort")
     procs.start("pd_flc", "pd_flc")
     procs.start("pd_flc_is", "pd_flc", "-r", "__node:=pd_flc_is", "-r", "/fjm/cmd/pd_flc:=/fjm/cmd/pd_flc_is",
@@ -521,11 +523,11 @@ def test_sample_readers_survive_malformed_samples(graph, tmp_path):
 
 
 def test_mixer_survives_malformed_commands(graph, tmp_path):
-    JointState, _, common = ros()
+    JointState, _ = ros()
     probe, procs = graph
     node = probe.node
     limit = 24.0
-    pubs = {n: node.create_publisher(JointState, common.CMD_PREFIX + n, common.LOOP_QOS) for n in ("fa", "fb")}
+    pubs = {n: node.create_publisher(JointState, CMD_PREFIX + n, LOOP_QOS) for n in ("fa", "fb")}
     out = []
     bad_out = []
 
@@ -533,9 +535,9 @@ def test_mixer_survives_malformed_commands(graph, tmp_path):
         if list(msg.name) != ["hub"] or len(msg.effort) != 1 or not abs(msg.effort[0]) <= limit:
             bad_out.append(msg)
             return
-        out.append((common.stamp_ns(msg.header.stamp), msg.effort[0]))
+        out.append((stamp_ns(msg.header.stamp), msg.effort[0]))
 
-    sub = node.create_subscription(JointState, common.VOLTAGE_CMD, on_out, deep_qos())
+    sub = node.create_subscription(JointState, VOLTAGE_CMD, on_out, deep_qos())
     procs.start("mixer", "mixer", "-p", "inputs:=[fa, fb]", "-p", f"voltage_limit:={limit}")
     assert probe.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values())
                             and sub.get_publisher_count(), 30.0)
@@ -620,11 +622,11 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
     The watchdog is widened to 20 ms: this test sends one good command per example and waits for
     it, and under load the sample clock can run more than the default 3 ms behind its receipt
     (the watchdog then rightly drops it); the watchdog has tests of its own."""
-    JointState, _, common = ros()
+    JointState, _ = ros()
     probe, procs = graph
     node = probe.node
     limit = 10.0
-    pub = node.create_publisher(JointState, common.VOLTAGE_CMD, common.LOOP_QOS)
+    pub = node.create_publisher(JointState, VOLTAGE_CMD, LOOP_QOS)
     samples = []
     bad_out = []
 
@@ -634,9 +636,9 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
                 or abs(msg.effort[0]) > limit:
             bad_out.append(msg)
             return
-        samples.append((common.stamp_ns(msg.header.stamp), msg.effort[0]))
+        samples.append((stamp_ns(msg.header.stamp), msg.effort[0]))
 
-    node.create_subscription(JointState, common.JOINT_STATES, on_sample, deep_qos())
+    node.create_subscription(JointState, JOINT_STATES, on_sample, deep_qos())
     stats = tmp_path / "plant_stats.json"
     procs.start("plant_sim", "plant_sim", "-p", f"voltage_limit:={limit}", "-p", "wait_for_subscribers:=1",
                 "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}", "-p", "command_timeout:=0.02")
@@ -704,15 +706,15 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
 
 def test_reference_survives_malformed_samples(graph, tmp_path):
     """The reference anchors its schedule to the first usable sample, whatever came before it."""
-    JointState, Float64MultiArray, common = ros()
+    JointState, Float64MultiArray = ros()
     from rcl_interfaces.srv import GetParameters
 
     probe, procs = graph
     node = probe.node
-    pub = node.create_publisher(JointState, common.JOINT_STATES, common.LOOP_QOS)
+    pub = node.create_publisher(JointState, JOINT_STATES, LOOP_QOS)
     schedules = []
-    node.create_subscription(Float64MultiArray, common.REFERENCE, lambda m: schedules.append(list(m.data)),
-                             common.LATCHED_QOS)
+    node.create_subscription(Float64MultiArray, REFERENCE, lambda m: schedules.append(list(m.data)),
+                             LATCHED_QOS)
     ping = node.create_client(GetParameters, "/reference/get_parameters")
     procs.start("reference", "reference")
     assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and ping.service_is_ready(), 30.0)

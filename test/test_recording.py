@@ -57,7 +57,8 @@ def test_recorder_stores_exactly_what_was_published(tmp_path, storage):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.ros.common import LATCHED_QOS, PUBLISH_QOS, hub_message, set_stamp_ns
+    from fjm_control.ros.messages import hub_message, set_stamp_ns
+    from fjm_control.ros.qos import LATCHED_QOS, PUBLISH_QOS
 
     probe = Probe(domain)
     rng = np.random.default_rng(7)

@@ -87,7 +87,10 @@ def _stamp(ns):
 def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
     from sensor_msgs.msg import JointState
 
-    from fjm_control.ros.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, hub_message, stamp_ns
+    from fjm_control.core.messages import stamp_ns
+    from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
+    from fjm_control.ros.messages import hub_message
+    from fjm_control.ros.qos import LOOP_QOS
 
     env = env_for(domain, tmp_path)
     probe = Probe(domain)
@@ -126,9 +129,10 @@ def _pd_flc_probe(probe, outputs):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.ros.common import (
-        CMD_PREFIX, JOINT_STATES, LATCHED_QOS, LOOP_QOS, REFERENCE, schedule_message, stamp_ns,
-    )
+    from fjm_control.core.messages import stamp_ns
+    from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE
+    from fjm_control.ros.messages import schedule_message
+    from fjm_control.ros.qos import LATCHED_QOS, LOOP_QOS
     from fjm_control.core.reference import StepSchedule
 
     ref_pub = probe.node.create_publisher(Float64MultiArray, REFERENCE, LATCHED_QOS)

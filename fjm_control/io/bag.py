@@ -7,22 +7,25 @@ the default storage (as in current ROS 2), sqlite3 the option.
 
 Reading accepts a bag from this recorder or from ``ros2 bag record``: time is
 taken from the header stamps of the samples, never from the log (receive)
-times; joints are found by name; topics outside the graph are ignored;
-duplicate stamps (a lock-step plant re-sends a waiting sample) keep the last.
+times; each message is read as the graph's nodes read it
+(:mod:`fjm_control.core.messages`: joints by name, the same limits), a refused
+one counted in ``unusable`` by topic and kind; topics outside the graph are
+ignored; duplicate stamps (a lock-step plant re-sends a waiting sample) keep
+the last.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from fjm_control.core.messages import read_command, read_joint_sample, read_reference, read_schedule, read_stamp
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.topics import (
-    CMD_PREFIX, JOINT_NAMES, JOINT_STATE_TYPE, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, SCHEDULE_TYPE,
+    CMD_PREFIX, JOINT_STATE_TYPE, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, SCHEDULE_TYPE,
     TOPIC_TYPES, VOLTAGE_CMD,
 )
 
@@ -222,50 +225,6 @@ class BagRun:
         return "pd_flc"
 
 
-def _joint_row(msg: Any) -> tuple[float, ...]:
-    names = list(msg.name)
-    try:
-        ih, idf = names.index(JOINT_NAMES[0]), names.index(JOINT_NAMES[1])
-    except ValueError:
-        raise BagError("joint names") from None
-    n = len(names)
-    if len(msg.position) != n or len(msg.velocity) != n:
-        raise BagError("array lengths")
-    effort = float(msg.effort[ih]) if len(msg.effort) == n else math.nan
-    row = (float(msg.position[ih]), float(msg.position[idf]), float(msg.velocity[ih]),
-           float(msg.velocity[idf]), effort)
-    if not all(math.isfinite(v) for v in row[:4]):
-        raise BagError("non-finite values")
-    return row
-
-
-def _hub_value(msg: Any, field: str) -> float:
-    names = list(msg.name)
-    if JOINT_NAMES[0] not in names:
-        raise BagError("joint names")
-    i = names.index(JOINT_NAMES[0])
-    values = getattr(msg, field)
-    if len(values) <= i or not math.isfinite(float(values[i])):
-        raise BagError(f"{field} values")
-    return float(values[i])
-
-
-def _schedule(msg: Any) -> StepSchedule:
-    """``[t_0, r_0, t_1, r_1, ...]`` (s, rad) as the graph's nodes read it (0 rad before t_0)."""
-    data = [float(v) for v in msg.data]
-    if not data or len(data) % 2:
-        raise BagError("schedule layout")
-    try:
-        return StepSchedule(tuple(data[0::2]), tuple(data[1::2]))
-    except ValueError:
-        raise BagError("schedule values") from None
-
-
-def _stamp(msg: Any) -> int:
-    s = msg.header.stamp
-    return int(s.sec) * 1_000_000_000 + int(s.nanosec)
-
-
 def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
     """Read an fjm run from a rosbag2 directory (MCAP or sqlite3, any writer).
 
@@ -302,20 +261,20 @@ def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
                 if topic == REFERENCE:
-                    schedules.append((int(log_ns), _schedule(msg)))
+                    schedules.append((int(log_ns), read_schedule(msg)))
                     continue
-                ns = _stamp(msg)
+                ns = read_stamp(msg.header.stamp)
                 if topic == JOINT_STATES:
-                    row = _joint_row(msg)
+                    row = read_joint_sample(msg)[:5]
                     duplicates += ns in joints
                     joints[ns] = row
                 elif topic == REFERENCE_SHAPED:
-                    shaped[ns] = _hub_value(msg, "position")
+                    shaped[ns] = read_reference(msg)
                 elif topic == VOLTAGE_CMD:
-                    vcmd[ns] = _hub_value(msg, "effort")
+                    vcmd[ns] = read_command(msg)
                 else:
-                    cmds.setdefault(topic[len(CMD_PREFIX):], {})[ns] = _hub_value(msg, "effort")
-            except (BagError, ValueError, AttributeError, TypeError) as exc:
+                    cmds.setdefault(topic[len(CMD_PREFIX):], {})[ns] = read_command(msg)
+            except (ValueError, AttributeError, TypeError) as exc:
                 key = f"{topic}: {exc}"
                 unusable[key] = unusable.get(key, 0) + 1
     finally:

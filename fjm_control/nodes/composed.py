@@ -12,15 +12,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import signal
 import sys
 from typing import Any
 
-import rclpy
-
 from fjm_control.core.graph import COMPOSABLE, SCHEME_NODES
-from fjm_control.ros import entry
-from fjm_control.ros.common import spin_nodes
+from fjm_control.ros.spin import run_nodes
+
 
 def node_class(name: str) -> Any:
     """The Node subclass of executable ``name`` (one of :data:`COMPOSABLE`)."""
@@ -42,26 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown or not names:
         print(f"composed: unknown nodes {unknown}; known: {', '.join(COMPOSABLE)}", file=sys.stderr)
         return 2
-    rclpy.init(args=[args[0], *ros_args])
-    stop = {"now": False}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.__setitem__("now", True))
-    stop["now"] = bool(entry.RECEIVED)
-    nodes: list[Any] = []
-    try:
-        try:
-            for n in names:
-                nodes.append(node_class(n)())
-        except ValueError as exc:
-            print(f"composed: {exc}", file=sys.stderr)
-            return 2
-        spin_nodes(nodes, stop)
-    finally:
-        for node in nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
-    return 0
+    return run_nodes([node_class(n) for n in names], [args[0], *ros_args], "composed")
 
 
 if __name__ == "__main__":

@@ -7,8 +7,8 @@ dropped after ``input_timeout``, nothing non-finite ever published). Stale input
 released when the next command of a live input arrives, so no timer runs: when every
 input is silent there is nothing to publish. A command is refused and counted (per input
 and kind) when its layout is wrong, its voltage non-finite or beyond
-:data:`~fjm_control.ros.common.MAX_ABS_VOLTAGE`, its stamp invalid, more than
-:data:`~fjm_control.ros.common.MAX_STAMP_LEAD_NS` ahead of the node's clock, or older
+:data:`~fjm_control.core.messages.MAX_ABS_VOLTAGE`, its stamp invalid, more than
+:data:`~fjm_control.core.messages.MAX_STAMP_LEAD_NS` ahead of the node's clock, or older
 than the same input's previous command.
 """
 
@@ -24,10 +24,12 @@ from sensor_msgs.msg import JointState
 
 from fjm_control.core.mixer import POLICIES, Mixer
 from fjm_control.core.params import check, spec
-from fjm_control.ros.common import (
-    CMD_PREFIX, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage, check_lead, declare_config, read_command,
-    read_stamp, run_node, set_stamp_ns,
-)
+from fjm_control.core.messages import BadMessage, check_lead, read_command, read_stamp
+from fjm_control.core.topics import CMD_PREFIX, VOLTAGE_CMD
+from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
+from fjm_control.ros.parameters import declare_config
+from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
+from fjm_control.ros.spin import run_node
 
 INPUT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 

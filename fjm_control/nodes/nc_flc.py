@@ -14,7 +14,10 @@ import dataclasses
 from fjm_control.offline.calibrated import NC_FLC_CALIBRATED
 from fjm_control.core.controllers import NCFLC
 from fjm_control.core.params import check, spec, specs
-from fjm_control.ros.common import CMD_PREFIX, SampleDriven, declare_config, live_retune, run_node
+from fjm_control.core.topics import CMD_PREFIX
+from fjm_control.ros.parameters import declare_config, live_retune
+from fjm_control.ros.sample_driven import SampleDriven
+from fjm_control.ros.spin import run_node
 
 
 @dataclasses.dataclass(frozen=True)

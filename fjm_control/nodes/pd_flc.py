@@ -20,10 +20,12 @@ from sensor_msgs.msg import JointState
 
 from fjm_control.core.controllers import PDFLC, PDFLCConfig
 from fjm_control.core.params import check, spec, specs
-from fjm_control.ros.common import (
-    CMD_PREFIX, LOOP_QOS, REFERENCE_SHAPED, BadMessage, SampleDriven, check_lead, declare_config,
-    live_retune, read_reference, read_stamp, run_node,
-)
+from fjm_control.core.messages import BadMessage, check_lead, read_reference, read_stamp
+from fjm_control.core.topics import CMD_PREFIX, REFERENCE_SHAPED
+from fjm_control.ros.parameters import declare_config, live_retune
+from fjm_control.ros.qos import LOOP_QOS
+from fjm_control.ros.sample_driven import SampleDriven
+from fjm_control.ros.spin import run_node
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,19 +17,15 @@ import pathlib
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fjm_control.io.bag import DISTROS, STORAGES, BagError, BagWriter, QosSpec
 from fjm_control.core.params import check, spec
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
-from fjm_control.ros.common import LATCHED_QOS, declare_config, run_node
-
-RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""Loop topics: reliable like their publishers, with a deep reader history (2 s at 1 kHz) so a
-moment of delay in this process loses nothing."""
+from fjm_control.ros.parameters import declare_config
+from fjm_control.ros.qos import LATCHED_QOS, RECORDER_QOS
+from fjm_control.ros.spin import run_node
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,7 +83,7 @@ class RecorderNode(Node):
         self.path = self.writer.path
         self.undecodable = 0
         for topic, msgtype in self.types.items():
-            cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORD_QOS)
+            cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORDER_QOS)
             self.create_subscription(cls, topic, self._callback(topic), qos, raw=True)
         self.create_timer(c.flush_period, self.writer.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recorder: {c.storage} bag {self.path}, topics {', '.join(self.types)}")

@@ -23,10 +23,12 @@ from std_msgs.msg import Float64MultiArray
 
 from fjm_control.core.params import check, spec
 from fjm_control.core.reference import StepSchedule
-from fjm_control.ros.common import (
-    JOINT_STATES, LATCHED_QOS, LOOP_QOS, REFERENCE, BadInputCounter, BadMessage, check_lead, declare_config,
-    read_joint_state, read_stamp, run_node, schedule_message,
-)
+from fjm_control.core.messages import BadMessage, check_lead, read_joint_state, read_stamp
+from fjm_control.core.topics import JOINT_STATES, REFERENCE
+from fjm_control.ros.messages import BadInputCounter, schedule_message
+from fjm_control.ros.parameters import declare_config
+from fjm_control.ros.qos import LATCHED_QOS, LOOP_QOS
+from fjm_control.ros.spin import run_node
 
 MAX_ABS_DEG = 3600.0
 """deg: the largest step value or initial value accepted (ten turns)."""

@@ -20,7 +20,10 @@ import math
 from fjm_control.offline.calibrated import SHAPER_CALIBRATED
 from fjm_control.core.params import check, spec
 from fjm_control.core.shapers import SHAPERS, StreamingShaper, design
-from fjm_control.ros.common import REFERENCE_SHAPED, SampleDriven, declare_config, live_retune, run_node
+from fjm_control.core.topics import REFERENCE_SHAPED
+from fjm_control.ros.parameters import declare_config, live_retune
+from fjm_control.ros.sample_driven import SampleDriven
+from fjm_control.ros.spin import run_node
 
 
 @dataclasses.dataclass(frozen=True)

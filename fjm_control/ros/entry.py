@@ -7,7 +7,7 @@ Python only prints "Exception ignored" and carries on: the signal was lost and
 the node then ran until a second one (1 of 38 SIGINTs sent 1.0-1.4 s after the
 start of ``zvdd_shaper``). Each entry point here first installs a handler that
 only records SIGINT and SIGTERM, then imports the node module;
-:func:`fjm_control.ros.common.run_node` stops at once if one was recorded.
+:func:`fjm_control.ros.spin.run_nodes` stops at once if one was recorded.
 This module imports nothing but the standard library and the node table
 (:mod:`fjm_control.core.graph`, itself standard library only).
 """

@@ -622,7 +622,8 @@ class CheckerNode:
         from sensor_msgs.msg import JointState
         from std_srvs.srv import Trigger
 
-        from fjm_control.ros.common import LOOP_QOS, VOLTAGE_CMD
+        from fjm_control.core.topics import VOLTAGE_CMD
+        from fjm_control.ros.qos import LOOP_QOS
 
         self.JointState = JointState
         self.Trigger = Trigger
@@ -641,7 +642,8 @@ class CheckerNode:
     def listen(self, reliable: bool) -> None:
         """Subscribe the joint states, best-effort if that is all the driver offers (a failed clause
         of its own) so the other clauses can still be checked."""
-        from fjm_control.ros.common import JOINT_STATES, LOOP_QOS
+        from fjm_control.core.topics import JOINT_STATES
+        from fjm_control.ros.qos import LOOP_QOS
 
         qos = LOOP_QOS if reliable else _best_effort(LOOP_QOS)
         self.sub = self.node.create_subscription(self.JointState, JOINT_STATES, self.on_sample, qos)
@@ -721,7 +723,7 @@ class _RosContext(Context):
         self.checker = checker
 
     def other_commanders(self) -> list[str]:
-        from fjm_control.ros.common import JOINT_STATES, VOLTAGE_CMD
+        from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 
         me = self.checker.me()
         out = sorted({e[0] for e in self.checker.endpoints(VOLTAGE_CMD, True) if e[0] != me})
@@ -760,7 +762,8 @@ def run(options: argparse.Namespace, log: Callable[[str], None] = print) -> tupl
     import rclpy
     from rclpy.context import Context as RclContext
 
-    from fjm_control.ros.common import JOINT_STATES, VOLTAGE_CMD, make_executor
+    from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
+    from fjm_control.ros.spin import make_executor
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     context = RclContext()

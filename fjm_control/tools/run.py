@@ -31,22 +31,8 @@ from fjm_control.core.graph import EXECUTABLES, SAMPLE_READERS, SCHEME_NODES, sa
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
-IDLE_READER = """
-import rclpy, signal
-from sensor_msgs.msg import JointState
-from fjm_control.ros.common import JOINT_STATES, LOOP_QOS, make_executor
-rclpy.init()
-node = rclpy.create_node("idle_reader")
-node.create_subscription(JointState, JOINT_STATES, lambda m: None, LOOP_QOS)
-stop = []
-signal.signal(signal.SIGINT, lambda *a: stop.append(1))
-signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
-ex = make_executor()
-ex.add_node(node)
-while not stop:
-    ex.spin_once(timeout_sec=0.1)
-"""
-"""A process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
+IDLE_READER = "fjm_control.nodes.idle_reader"
+"""The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
 PLANTS = ("plant_sim", "external")
 RECORDER_DRAIN_S = 0.5
 """After the other nodes have stopped, the recorder gets this long to take in what is in flight."""
@@ -165,48 +151,47 @@ class Recording:
 
 
 def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
+    """Record the joint states (by joint name) and the schedule into ``rec`` until ``stop_when(rec)``
+    or ``timeout`` s; ``on_tick(node)`` once first, then ``on_tick(None)`` every 0.05 s.
+    KeyboardInterrupt on SIGINT, after clean-up."""
     import rclpy
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from fjm_control.ros.common import JOINT_STATES, LATCHED_QOS, REFERENCE, make_executor, read_schedule, stamp_ns
+    from fjm_control.core.messages import BadMessage, read_joint_sample, read_schedule, read_stamp
+    from fjm_control.core.topics import JOINT_STATES, REFERENCE
+    from fjm_control.ros.qos import LATCHED_QOS, RUN_RECORDER_QOS
+    from fjm_control.ros.spin import record_signals, spin_nodes
 
     rclpy.init(args=["fjm_run"])
     node = rclpy.create_node("fjm_run_recorder")
-    deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
-                      reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
     def on_js(msg: JointState) -> None:
-        rec.add(stamp_ns(msg.header.stamp), (*msg.position, *msg.velocity, *msg.effort))
+        try:
+            rec.add(read_stamp(msg.header.stamp), read_joint_sample(msg))
+        except BadMessage:
+            pass
 
     def on_ref(msg: Float64MultiArray) -> None:
         rec.schedule = read_schedule(msg)
 
-    node.create_subscription(JointState, JOINT_STATES, on_js, deep)
+    def until() -> bool:
+        on_tick(None)
+        return stop_when(rec) or time.monotonic() - start >= timeout
+
+    node.create_subscription(JointState, JOINT_STATES, on_js, RUN_RECORDER_QOS)
     node.create_subscription(Float64MultiArray, REFERENCE, on_ref, LATCHED_QOS)
-    ex = make_executor()
-    ex.add_node(node)
     start = time.monotonic()
-    interrupted = {"yes": False}
-    old = signal.signal(signal.SIGINT, lambda *a: interrupted.__setitem__("yes", True))
+    interrupted: list[int] = []
+    old = record_signals(interrupted, (signal.SIGINT,))
     try:
         on_tick(node)
-        next_check = 0.0
-        while not interrupted["yes"] and time.monotonic() - start < timeout:
-            ex.spin_once(timeout_sec=0.05)
-            now = time.monotonic()
-            if now >= next_check:
-                next_check = now + 0.05
-                on_tick(None)
-                if stop_when(rec):
-                    break
+        spin_nodes([node], interrupted, until, period=0.05)
     finally:
-        signal.signal(signal.SIGINT, old)
-        ex.shutdown()
+        signal.signal(signal.SIGINT, old[signal.SIGINT])
         node.destroy_node()
         rclpy.try_shutdown()
-    if interrupted["yes"]:
+    if interrupted:
         raise KeyboardInterrupt
 
 
@@ -318,7 +303,7 @@ def run(scheme: str, duration: float, lockstep: bool, params: pathlib.Path | Non
             launches["recorder"] = command("recorder") + node_args("recorder", scheme, params, lockstep,
                                                                    duration, logdir, rate_hz, bag, storage)
         for i in range(idle_readers):
-            launches[f"idle_reader_{i}"] = [sys.executable, "-c", IDLE_READER]
+            launches[f"idle_reader_{i}"] = [sys.executable, "-m", IDLE_READER]
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
             penv = dict(env)

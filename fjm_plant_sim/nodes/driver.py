@@ -29,10 +29,12 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fjm_control.ros.common import (
-    JOINT_NAMES, JOINT_STATES, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage,
-    declare_config, read_command, run_node, set_stamp_ns,
-)
+from fjm_control.core.messages import BadMessage, read_command
+from fjm_control.core.topics import JOINT_NAMES, JOINT_STATES, VOLTAGE_CMD
+from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
+from fjm_control.ros.parameters import declare_config
+from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
+from fjm_control.ros.spin import run_node
 from fjm_control.core.params import check, spec
 
 from fjm_plant_sim.device import DEVICES, Device, DeviceError, DriverCore, Guard, State, device_classes

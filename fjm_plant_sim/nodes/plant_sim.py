@@ -38,11 +38,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fjm_control.ros.common import (
-    JOINT_NAMES, JOINT_STATES, LOOP_QOS, PUBLISH_QOS, VOLTAGE_CMD, BadInputCounter, BadMessage,
-    check_answer_stamp,
-    declare_config, read_command, read_stamp, run_node, set_stamp_ns,
-)
+from fjm_control.core.messages import BadMessage, check_answer_stamp, read_command, read_stamp
+from fjm_control.core.topics import JOINT_NAMES, JOINT_STATES, VOLTAGE_CMD
+from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
+from fjm_control.ros.parameters import declare_config
+from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
+from fjm_control.ros.spin import run_node
 from fjm_control.core.params import check, spec, specs
 
 from fjm_plant_sim.clock import SampleClock

@@ -18,7 +18,7 @@ from fjm_plant_sim.device import Guard
 
 
 def run(module: ModuleType, argv: list[str] | None = None) -> int:
-    from fjm_control.ros.common import set_stamp_ns
+    from fjm_control.ros.messages import set_stamp_ns
     from fjm_plant_sim.nodes.driver import DriverNode, main
 
     base = getattr(module, "NODE", DriverNode)

@@ -1,6 +1,6 @@
 """Broken: applies the first effort of any command, whatever its joint name or length."""
 
-from fjm_control.ros.common import BadMessage
+from fjm_control.core.messages import BadMessage
 
 ARGS = ["-p", "device.profile:=srv02"]
 FAILS = {"bad commands ignored"}

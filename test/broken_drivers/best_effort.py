@@ -2,7 +2,7 @@
 
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from fjm_control.ros.common import JOINT_STATES
+from fjm_control.core.topics import JOINT_STATES
 from fjm_plant_sim.nodes.driver import DriverNode
 
 ARGS = ["-p", "device.profile:=srv02"]

@@ -1,0 +1,42 @@
+"""The QoS profiles of the fjm topics, each with the reason for its settings."""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+LOOP_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+"""Samples and commands as read: reliable so a lock-step run loses nothing; a short reader
+history so a slow controller is not fed a backlog of stale samples."""
+
+PUBLISH_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+"""Samples and commands as published: compatible with :data:`LOOP_QOS`, with one second of
+writer history at 1 kHz. A reliable keep-last writer drops samples a reader has not yet
+acknowledged once its history is full, so a recorder stalled for 10 ms (depth 10) would lose
+samples; with this depth it may stall for a second. Controllers still read only their last 10."""
+
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""Reference schedule: transient-local so a node started late still receives it; one message
+holds the whole schedule, so a reader never sees half of it."""
+
+RECORDER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=2000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+"""Loop topics as the ``recorder`` node reads them: reliable like their publishers, with a deep
+reader history (2 s at 1 kHz) so a moment of delay in that process loses nothing."""
+
+RUN_RECORDER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=5000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+"""Joint states as ``fjm run`` reads them in its own process: reliable, with 5 s of reader
+history at 1 kHz, since that process also starts, polls and stops the nodes."""

@@ -1,0 +1,123 @@
+"""The base of the nodes that answer each plant sample with one value stamped like the sample."""
+
+from __future__ import annotations
+
+import math
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from fjm_control.core.messages import BadMessage, check_lead, read_joint_state, read_schedule, read_stamp
+from fjm_control.core.reference import StepSchedule
+from fjm_control.core.topics import JOINT_STATES, REFERENCE
+from fjm_control.ros.messages import BadInputCounter
+from fjm_control.ros.qos import LATCHED_QOS, LOOP_QOS, PUBLISH_QOS
+
+
+class SampleDriven(Node):
+    """Base of the nodes that answer each plant sample with one value stamped like the sample.
+
+    Subclasses implement ``compute(stamp_ns, state, dt) -> value | None``
+    (None: an input is missing) and may bound the answer with
+    :meth:`output_bound`. Samples waiting for an input are queued in order (at
+    most ``max_waiting``, the oldest dropped) and answered by
+    :meth:`retry_pending` when the input arrives. A sample seen again (a
+    lock-step re-send) gets the cached answer; an older one, one stamped more
+    than :data:`~fjm_control.core.messages.MAX_STAMP_LEAD_NS` ahead of the node's clock and any unreadable
+    one are dropped and counted by kind; ``dt`` (s) is the stamp difference to
+    the previous answered sample, or ``nominal_dt`` for the first.
+    """
+
+    output_field = "effort"
+    max_waiting = 16
+
+    def __init__(self, name: str, out_topic: str, nominal_dt: float = 1e-3) -> None:
+        super().__init__(name)
+        self.bad = BadInputCounter(self)
+        self.nominal_dt = nominal_dt
+        self.answered = 0
+        self.schedule_reach = 0.0
+        self.pub = self.create_publisher(JointState, out_topic, PUBLISH_QOS)
+        self._last_ns: int | None = None
+        self._last_out: JointState | None = None
+        self._waiting: list[tuple[int, JointState, tuple[float, float, float, float]]] = []
+        self.create_subscription(JointState, JOINT_STATES, self.on_sample, LOOP_QOS)
+
+    def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float | None:
+        raise NotImplementedError
+
+    def output_bound(self) -> float:
+        """Largest |answer| the node may publish; answers are clamped to it (rounding only)."""
+        return math.inf
+
+    def now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def subscribe_schedule(self) -> None:
+        """Follow the latched step schedule on ``/fjm/reference`` into ``self.schedule``."""
+        self.schedule: StepSchedule | None = None
+        self.create_subscription(Float64MultiArray, REFERENCE, self.on_schedule, LATCHED_QOS)
+
+    def on_schedule(self, msg: Float64MultiArray) -> None:
+        try:
+            self.schedule = read_schedule(msg)
+        except BadMessage as exc:
+            self.bad(str(exc))
+            return
+        self.schedule_reach = max(self.schedule_reach, abs(self.schedule.initial),
+                                  *(abs(v) for v in self.schedule.values))
+        self.retry_pending()
+
+    def on_sample(self, msg: JointState) -> None:
+        try:
+            state = read_joint_state(msg)
+            ns = read_stamp(msg.header.stamp)
+            check_lead(ns, self.now_ns())
+        except BadMessage as exc:
+            self.bad(str(exc))
+            return
+        last = self._waiting[-1][0] if self._waiting else self._last_ns
+        if last is not None and ns <= last:
+            if ns == self._last_ns and self._last_out is not None:
+                self.pub.publish(self._last_out)
+            elif not any(w[0] == ns for w in self._waiting):
+                self.bad("stamp going backwards")
+            return
+        self._waiting.append((ns, msg, state))
+        if len(self._waiting) > self.max_waiting:
+            del self._waiting[0]
+        self.retry_pending()
+
+    def retry_pending(self) -> None:
+        """Answer the waiting samples in order until one still lacks an input."""
+        while self._waiting:
+            ns, msg, state = self._waiting[0]
+            last = self._last_ns
+            dt = (ns - last) * 1e-9 if last is not None else self.nominal_dt
+            try:
+                value = self.compute(ns, state, dt)
+            except ValueError as exc:
+                self._waiting.pop(0)
+                self.bad("refused by the controller", str(exc))
+                continue
+            if value is None:
+                return
+            self._waiting.pop(0)
+            if not -math.inf < value < math.inf:
+                self.bad("non-finite output")
+                continue
+            bound = self.output_bound()
+            value = bound if value > bound else -bound if value < -bound else value
+            self._last_ns = ns
+            out = JointState()
+            out.header.stamp = msg.header.stamp
+            out.name = ["hub"]
+            setattr(out, self.output_field, [value])
+            self._last_out = out
+            self.pub.publish(out)
+            self.answered += 1
+
+    def on_exit(self) -> None:
+        self.get_logger().info(f"{self.get_name()} stopping: {self.answered} samples answered, "
+                               f"bad input totals {self.bad.report()}")

@@ -1,0 +1,105 @@
+"""The one spin loop of every fjm process: signals, executor, bounded slices, exit, clean-up.
+
+The EventsExecutor of these wheels ignores signals inside an unbounded
+``spin``; spinning in bounded slices lets a signal end the loop.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rclpy.node import Node
+
+from fjm_control.ros import entry, realtime
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def make_executor(context: Any = None) -> Any:
+    """The EventsExecutor where rclpy has it (about 3x less CPU at 1 kHz), else SingleThreaded."""
+    kw = {} if context is None else {"context": context}
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        from rclpy.executors import SingleThreadedExecutor
+
+        return SingleThreadedExecutor(**kw)
+    return EventsExecutor(**kw)
+
+
+def record_signals(received: list[int], signals: Sequence[int] = STOP_SIGNALS) -> dict[int, Any]:
+    """Make each of ``signals`` only append its number to ``received``; the handlers replaced."""
+
+    def on_signal(signum: int, frame: Any) -> None:
+        received.append(signum)
+
+    return {sig: signal.signal(sig, on_signal) for sig in signals}
+
+
+def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool] | None = None,
+               period: float = 0.1) -> None:
+    """Spin ``nodes`` on one executor in slices of at most ``period`` s until ``stop`` is not
+    empty, a node is ``finished`` or ``until()`` (asked at most every ``period`` s) is true; then
+    call each node's ``on_exit``, let what it published leave, and shut the executor down."""
+    executor = make_executor()
+    try:
+        for node in nodes:
+            executor.add_node(node)
+        next_check = 0.0
+        while not stop and rclpy.ok() and not any(getattr(n, "finished", False) for n in nodes):
+            executor.spin_once(timeout_sec=period)
+            if until is not None:
+                now = time.monotonic()
+                if now >= next_check:
+                    next_check = now + period
+                    if until():
+                        break
+        exits = [n.on_exit for n in nodes if getattr(n, "on_exit", None) is not None]
+        for on_exit in exits:
+            on_exit()
+        if exits:
+            for _ in range(3):
+                executor.spin_once(timeout_sec=0.01)
+    finally:
+        executor.shutdown()
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: str) -> int:
+    """Init rclpy with ``args``, stop on SIGINT/SIGTERM (also one received before, see
+    :mod:`fjm_control.ros.entry`), build the nodes, apply the real-time request of the environment,
+    spin them together until a signal or a node is ``finished``, then destroy them and shut down.
+
+    Returns 0, or 2 when a node refuses its parameters (``prog: message`` on stderr)."""
+    rclpy.init(args=args)
+    stop: list[int] = []
+    record_signals(stop)
+    if entry.RECEIVED:
+        rclpy.try_shutdown()
+        return 0
+    nodes: list[Node] = []
+    try:
+        try:
+            for factory in factories:
+                nodes.append(factory())
+        except ValueError as exc:
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return 2
+        for refused in realtime.from_environment():
+            nodes[0].get_logger().warning(f"real-time request refused: {refused}")
+        spin_nodes(nodes, stop)
+    finally:
+        for node in nodes:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.try_shutdown()
+    return 0
+
+
+def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:
+    """:func:`run_nodes` for one node, with ``sys.argv`` (or ``argv``) and the executable's name."""
+    args = sys.argv if argv is None else argv
+    return run_nodes([factory], args, args[0].rsplit("/", 1)[-1])
