@@ -67,7 +67,7 @@ def _check_within(vals: Sequence[float], limit: float) -> None:
 
 
 def _joint_indices(msg: Any) -> tuple[int, int, int]:
-    names = list(msg.name)
+    names = msg.name
     if names.count(HUB) != 1 or names.count(DEFLECTION) != 1:
         raise BadMessage("joint names")
     n = len(names)
