@@ -14,19 +14,22 @@ from rosgraph import BIN, env_for, new_domain
 SELF_INTERRUPTING = textwrap.dedent("""
     import os, signal
     os.kill(os.getpid(), signal.SIGINT)
-    from fjm_control.ros.spin import run_node
+    from fjm_control.ros.spin import run_node, run_nodes
 
     def factory():
         raise SystemExit("the node was built after the signal")
 
     def main():
-        return run_node(factory, ["self_interrupting"])
+        return RUN
 """)
+RUNS = {"one node": 'run_node(factory, ["self_interrupting"])',
+        "composed": 'run_nodes([factory, factory], ["self_interrupting"], "self_interrupting")'}
 
 
+@pytest.mark.parametrize("run", RUNS)
 @pytest.mark.parametrize("wrapped", [True, False])
-def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path, wrapped):
-    (tmp_path / "self_interrupting.py").write_text(SELF_INTERRUPTING)
+def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path, wrapped, run):
+    (tmp_path / "self_interrupting.py").write_text(SELF_INTERRUPTING.replace("RUN", RUNS[run]))
     code = ("import sys; from fjm_control.ros.entry import _entry; sys.exit(_entry('self_interrupting:main')())"
             if wrapped else "import sys, self_interrupting; sys.exit(self_interrupting.main())")
     p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
