@@ -9,7 +9,7 @@ import pytest
 from rosgraph import BROKEN_DRIVERS
 
 from fjm_control.offline import driver_contract as dc
-from fjm_control.ros.common import BadMessage, read_command
+from fjm_control.core.messages import BadMessage, read_command
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig
 from fjm_plant_sim.safety import DriverCore, Guard
 
