@@ -1,10 +1,34 @@
-"""Fixtures shared by the process-level tests."""
+"""Fixtures shared by the tests; the ``ros`` marker on every test that starts ROS or imports rclpy."""
 
 from __future__ import annotations
 
+import pathlib
+
 import pytest
 
-from rosgraph import env_for, new_domain
+from rosgraph import clean_shm, env_for, new_domain, shm_entries
+
+ROS_FILES = {"test_bag.py", "test_composed.py", "test_driver.py", "test_faults.py",
+             "test_launching.py", "test_recording.py", "test_ros_graph.py", "test_identify_bags.py"}
+"""Test modules whose tests start ROS processes or rclpy nodes (``-m "not ros"``: the fast core)."""
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "ros: starts ROS processes or rclpy nodes (deselect: -m 'not ros')")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if pathlib.Path(str(item.fspath)).name in ROS_FILES or "domain" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ros)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def dds_shared_memory_left_as_found():
+    """At the end of the session, remove the Fast DDS files in /dev/shm that its processes left."""
+    before = shm_entries()
+    yield
+    clean_shm(before)
 
 
 @pytest.fixture

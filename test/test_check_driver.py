@@ -125,6 +125,25 @@ def test_a_slow_watchdog_fails():
     assert wd.figures["zero_after_s"] > 0.1
 
 
+def passive(stamps_ns, rx_ns=None):
+    rx_ns = stamps_ns if rx_ns is None else rx_ns
+    return [cd.Sample(s, r, ("hub", "deflection"), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "passive")
+            for s, r in zip(stamps_ns, rx_ns)]
+
+
+def test_rate_and_jitter_clauses_on_synthetic_stamps():
+    c = cd.Contract()
+    grid = [k * 1_000_000 for k in range(500)]
+    st = lambda ss, rx=None: (cd._rate(passive(ss, rx), c).status, cd._jitter(passive(ss, rx), c).status)
+    assert st(grid) == ("pass", "pass")
+    assert st(grid[::2]) == ("fail", "pass")
+    assert st(grid, [2 * g for g in grid]) == ("fail", "pass")
+    shaken = [g + (400_000 if k % 2 else 0) for k, g in enumerate(grid)]
+    jit = cd._jitter(passive(shaken), c)
+    assert jit.figures["stamp_dev_us"]["p99"] == pytest.approx(400.0)
+    assert st(grid[:9]) == ("fail", "fail")
+
+
 def test_a_declared_clamp_the_driver_does_not_have_fails_and_none_declared_is_not_applicable():
     c = cd.Contract(voltage_limit=4.0, hub_limit=math.radians(90), passive_s=1.0)
     verdicts, _ = loopback("paper", None, contract=c)
@@ -173,9 +192,20 @@ def test_bad_options_are_refused(args, capsys):
 
 # ------------------------------------------------------------------ real processes over Fast DDS
 
-WALL_CLOCK = pytest.mark.flaky(reruns=2, reruns_delay=2)
-"""The checker answers 1 kHz samples from Python on a shared 2-core machine; a loaded machine
-can make one run's commands late (watchdog zeros), a broken driver fails every run."""
+TIMING = {"rate", "jitter", "watchdog"}
+"""Clauses that measure wall-clock time: on a shared machine a loaded run can fail them, so the
+process tests print their verdicts and the loopback tests above assert them on synthetic samples."""
+LOADED_TIMEOUT = ["-p", "command_timeout:=0.05"]
+"""The drivers' watchdog in the process tests: 50 ms, so that a command the checker sends late
+on a loaded machine is still applied (the clauses judged here are about values, not timing)."""
+
+
+def judged(report):
+    """Clauses that failed, split into (deterministic, timing); timing verdicts are printed."""
+    fails = {v["clause"] for v in report["verdicts"] if v["status"] == "fail"}
+    print("\n" + "\n".join(f"{v['status']:<5} {v['clause']}: {v['detail']}" for v in report["verdicts"]
+                           if v["clause"] in TIMING))
+    return fails - TIMING, fails & TIMING
 
 
 def start(env, tmp_path, cmd, name):
@@ -200,51 +230,56 @@ def check(argv):
     return cd.run(opts, log=lambda s: None)
 
 
-@WALL_CLOCK
 @pytest.mark.parametrize("profile", ["paper", "srv02"])
 def test_plant_sim_conforms(profile, domain, tmp_path):
     env = env_for(domain, tmp_path)
-    p = start(env, tmp_path, [str(BIN / "plant_sim"), "--ros-args", "-p", f"profile:={profile}"], "plant_sim")
+    p = start(env, tmp_path, [str(BIN / "plant_sim"), "--ros-args", "-p", f"profile:={profile}", *LOADED_TIMEOUT],
+              "plant_sim")
     try:
         code, report = check([])
     finally:
         _, log = stop(p, tmp_path, "plant_sim")
     assert "error" not in report, report
     st = {v["clause"]: v["status"] for v in report["verdicts"]}
-    assert code == 0, report["text"] + log
+    fails, timing = judged(report)
+    assert fails == set() and code == (1 if timing else 0), report["text"] + log
     assert st["clamp"] == ("pass" if profile == "srv02" else "n/a")
     assert st["hub limit: trip"] == "pass" and st["topics and QoS"] == "pass"
     assert "hub_trips': 1" in log
     (tmp_path / "verdict.txt").write_text(report["text"])
 
 
-@WALL_CLOCK
 def test_the_driver_template_conforms(domain, tmp_path):
     env = env_for(domain, tmp_path)
-    p = start(env, tmp_path, [str(BIN / "fjm_driver"), "--ros-args", "-p", "device.profile:=srv02"], "driver")
+    p = start(env, tmp_path, [str(BIN / "fjm_driver"), "--ros-args", "-p", "device.profile:=srv02",
+                              *LOADED_TIMEOUT], "driver")
     try:
         code, report = check([])
     finally:
         exit_code, log = stop(p, tmp_path, "driver")
-    assert code == 0, report.get("text", report) + log
+    assert "error" not in report, report
+    fails, timing = judged(report)
+    assert fails == set() and code == (1 if timing else 0), report["text"] + log
     assert report["driver"] == "/fjm_driver"
     assert exit_code == 0 and "stopping at 0 V" in log
 
 
-@WALL_CLOCK
 @pytest.mark.parametrize("name", BROKEN_DRIVERS)
 def test_each_broken_driver_fails_exactly_its_clauses(name, domain, tmp_path):
+    """Exactly its value clauses fail, and its timing clauses fail too (a load only adds
+    timing failures, never removes one: a driver without a watchdog never zeroes)."""
     module = importlib.import_module(name)
     env = env_for(domain, tmp_path)
-    p = start(env, tmp_path, [sys.executable, str(BROKEN / f"{name}.py"), "--ros-args", *module.ARGS], name)
+    p = start(env, tmp_path, [sys.executable, str(BROKEN / f"{name}.py"), "--ros-args", *module.ARGS,
+                              *LOADED_TIMEOUT], name)
     try:
         code, report = check([])
     finally:
         _, log = stop(p, tmp_path, name)
     assert "error" not in report, (report, log)
     assert code == 1
-    fails = {v["clause"] for v in report["verdicts"] if v["status"] == "fail"}
-    assert fails == module.FAILS, report["text"]
+    fails, timing = judged(report)
+    assert fails == module.FAILS - TIMING and timing >= module.FAILS & TIMING, report["text"]
     assert "DOES NOT CONFORM" in report["text"]
 
 

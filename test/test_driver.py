@@ -193,10 +193,11 @@ def stop(proc, sig=signal.SIGINT, timeout=10.0):
         raise AssertionError("the driver did not stop")
 
 
-@pytest.mark.flaky(reruns=2, reruns_delay=2)
 def test_lifecycle_transitions_gate_the_loop_and_every_way_down_writes_0_volts(domain, tmp_path):
+    """The device's own trace judges the gating (nothing written while inactive); a 50 ms watchdog
+    lets a loaded machine's late commands still apply."""
     env = env_for(domain, tmp_path)
-    p = start_recording(env, tmp_path, "-p", "autostart:=false")
+    p = start_recording(env, tmp_path, "-p", "autostart:=false", "-p", "command_timeout:=0.05")
     bench = Bench(domain)
     try:
         assert bench.state() == "unconfigured"
@@ -212,9 +213,9 @@ def test_lifecycle_transitions_gate_the_loop_and_every_way_down_writes_0_volts(d
         assert any(e == 3.0 for _, e in bench.samples)
         assert bench.transition("deactivate") and bench.state() == "inactive"
         assert trace(tmp_path)[-1] == "write 0.0"
-        n = len(bench.samples)
+        written = trace(tmp_path)
         bench.probe.spin_until(lambda: False, 0.3)
-        assert len(bench.samples) <= n + 10
+        assert trace(tmp_path) == written, "the device was driven while inactive"
         bench.volts = None
         assert bench.transition("activate")
         assert bench.wait_samples(50)

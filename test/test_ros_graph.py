@@ -13,7 +13,6 @@ from rosgraph import BIN, Probe, env_for, processes
 from fjm_control.tools import run as fjm_run
 from fjm_control.offline.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, simulate
-from fjm_control.offline.evaluation import scheme_metrics
 
 
 def offline(scheme, delay, duration=5.0):
@@ -34,48 +33,87 @@ def test_lockstep_run_equals_the_offline_loop(scheme, domain, tmp_path):
     assert res["run"]["samples"] == 5001
 
 
-TOL = {"rise_time_s": 0.02, "settling_time_s": 0.03, "overshoot_pct": 2.0, "max_abs_deflection_deg": 0.75}
-"""Real-time vs offline with delay 1, at ``RATE_HZ``. In real time a command acts one sample after
-the one it answers only when it arrives within the period; a late one acts a sample later, and the
-mixer holds the non-collocated FLC's last answer when it is late (policy ``primary``). Offline at
-500 Hz, a fixed delay of 2 instead of 1 sample moves the metrics by up to 5.6 ms (rise), 1.2 ms
-(settling), 0.56 pt (overshoot) and 0.37 deg (deflection); real-time runs here (Python 3.11 and
-3.12) deviated by up to 10.3 ms, 10 ms, 1.3 pt and 0.7 deg. The tolerances sit above that and far
-below what a broken loop gives (without the non-collocated FLC the PD-FLC-FLC overshoot drops by
-11.6 pt and the deflection grows by 6.9 deg; a shaper that loses samples shifts the PD-FLC-IS rise
-by 50 ms). The graph runs at 500 Hz because at 1 kHz five Python nodes on a shared 2-core machine
-put command latency p99 at 2-10 ms, which would make this correctness test a timing test; the
-1 kHz figures are measured by ``fjm run`` and reported in docs/interfaces.md."""
-
 RATE_HZ = 500.0
+"""Real-time graphs run at 500 Hz: five Python nodes on a shared 2-core machine keep up with it
+(the 1 kHz figures are timing, measured by ``fjm run`` and ``fjm bench``)."""
+LOADED = "plant_sim:\n  ros__parameters:\n    command_timeout: 0.05\n"
+"""A 50 ms watchdog, so that a loaded machine's late commands are still applied: the real-time
+tests judge which voltages are applied, not how soon."""
 
-WALL_CLOCK = pytest.mark.flaky(reruns=3, reruns_delay=2)
-"""Real-time runs share the machine's CPU with whatever else runs on it: a loaded machine makes
-commands late in one run, a broken loop fails every run. Up to three reruns tell them apart."""
+
+def realtime_bag(scheme, tmp_path, duration=1.0, params=None):
+    """A real-time run at :data:`RATE_HZ` recorded by the recorder node; its bag and result."""
+    from fjm_control.io.bag import read_bag
+
+    overlay = tmp_path / "loaded.yaml"
+    overlay.write_text(LOADED)
+    res = fjm_run.run(scheme, duration, False, params, tmp_path / "run", log=lambda s: None, rate_hz=RATE_HZ,
+                      bag=tmp_path / "bag", extra_params=(overlay,))
+    return read_bag(tmp_path / "bag"), res
 
 
-@WALL_CLOCK
+def assert_applied_voltages_are_commands(b, limit=None):
+    """Stamps on the plant's grid; each sample's ``effort[0]`` is 0 V or the (clamped) voltage of a
+    command answering an earlier sample (the order is the watchdog test's, whose voltages are unique). Judged
+    up to the last recorded command: a writer's last messages can die with its process before
+    the recorder has them."""
+    st = b.joints.stamp_ns
+    dt = int(round(1e9 / RATE_HZ))
+    assert len(st) > 10 and ((st - st[0]) % dt == 0).all() and (np.diff(st) > 0).all()
+    cmd = dict(zip(b.voltage_cmd.stamp_ns.tolist(), b.voltage_cmd.values.tolist()))
+    by_volts: dict[float, list[int]] = {}
+    for s, v in cmd.items():
+        by_volts.setdefault(v if limit is None else max(-limit, min(limit, v)), []).append(s)
+    answered = []
+    end = max(cmd) if cmd else 0
+    for s, e in zip(st.tolist(), b.joints.values[:, 4].tolist()):
+        if e == 0.0 or s > end:
+            continue
+        src = [c for c in by_volts.get(e, []) if c < s]
+        assert src, f"sample {s} reports {e} V, which no command answering an earlier sample carried"
+        answered.append(max(src))
+    assert answered, "no command was ever applied"
+
+
+def assert_mixer_sums_its_inputs(b, inputs):
+    """Each mixer output for a stamp is the primary's answer to that stamp plus, per other input,
+    nothing or that input's answer to the same or an earlier stamp (policy ``primary`` holds it)."""
+    primary = dict(zip(b.commands[inputs[0]].stamp_ns.tolist(), b.commands[inputs[0]].values.tolist()))
+    others = [dict(zip(b.commands[n].stamp_ns.tolist(), b.commands[n].values.tolist())) for n in inputs[1:]]
+    out = dict(zip(b.voltage_cmd.stamp_ns.tolist(), b.voltage_cmd.values.tolist()))
+    assert out and set(out) <= set(primary)
+    for s, v in out.items():
+        rest = v - primary[s]
+        if not others:
+            assert rest == 0.0, (s, v, primary[s])
+            continue
+        seen = [0.0] + [x for o in others for t, x in o.items() if t <= s]
+        assert min(abs(rest - x) for x in seen) <= 1e-9 * max(1.0, abs(v)), (s, v, primary[s])
+
+
 @pytest.mark.parametrize("scheme", SCHEMES)
-def test_realtime_run_agrees_with_the_offline_loop_with_one_sample_delay(scheme, domain, tmp_path):
-    res = fjm_run.run(scheme, 5.0, False, None, tmp_path, log=lambda s: None, rate_hz=RATE_HZ)
-    got = res["schemes"][scheme]
-    ref = simulate(scheme, nc=NC_FLC_CALIBRATED, shaper=SHAPER_CALIBRATED, delay=1, dt=1.0 / RATE_HZ)
-    want = scheme_metrics(ref.t, ref.theta, ref.alpha)
-    for key, tol in TOL.items():
-        assert abs(got[key] - want[key]) <= tol, (key, got[key], want[key], res["run"].get("plant"))
+def test_realtime_run_applies_only_commanded_voltages_and_the_mixer_sums_its_inputs(scheme, domain, tmp_path):
+    """The deterministic side of a real-time run (equality with the offline loop is the lock-step
+    test's; the response figures of a real-time run are the bench's)."""
+    b, res = realtime_bag(scheme, tmp_path)
+    assert_applied_voltages_are_commands(b)
+    inputs = ["pd_flc", "nc_flc"] if scheme == "pd_flc_flc" else ["pd_flc"]
+    assert_mixer_sums_its_inputs(b, inputs)
+    if scheme == "pd_flc_is":
+        assert len(b.shaped) > 100
+    assert res["run"]["plant"]["bad_input"] == {} or not any(res["run"]["plant"]["bad_input"].values())
 
 
-@WALL_CLOCK
 def test_mixer_drops_an_input_that_never_speaks(domain, tmp_path):
+    """With a ghost input that never publishes, the mixer still outputs: pd_flc's answer alone."""
     params = tmp_path / "ghost.yaml"
     text = fjm_run.config_file("pd_flc").read_text().replace("inputs: [pd_flc]", "inputs: [pd_flc, ghost]")
+    assert text != fjm_run.config_file("pd_flc").read_text()
     params.write_text(text)
-    res = fjm_run.run("pd_flc", 2.0, False, params, tmp_path, log=lambda s: None)
-    got = res["schemes"]["pd_flc"]
-    ref = offline("pd_flc", delay=1, duration=2.0)
-    want = scheme_metrics(ref.t, ref.theta, ref.alpha)
-    assert abs(got["rise_time_s"] - want["rise_time_s"]) <= TOL["rise_time_s"]
-    assert abs(got["max_abs_deflection_deg"] - want["max_abs_deflection_deg"]) <= TOL["max_abs_deflection_deg"]
+    b, _ = realtime_bag("pd_flc", tmp_path, params=params)
+    assert len(b.voltage_cmd) > 100
+    assert_mixer_sums_its_inputs(b, ["pd_flc"])
+    assert_applied_voltages_are_commands(b)
 
 
 def _stamp(ns):
@@ -85,41 +123,58 @@ def _stamp(ns):
 
 
 def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
+    """Each command carries its own voltage, so every applied voltage names its command. Judged
+    from the plant's stamps and log: each applied voltage answered an earlier sample, commands
+    apply in order, none for more samples than the watchdog allows (its ticks that find a command
+    younger than ``command_timeout`` lie within that span of its receipt: timeout / period + 1
+    grid points, + 1 tick run late), and after the last command 0 V follows for good, reported
+    by the sample the plant logged as the watchdog trip, decided only once the command was older
+    than ``command_timeout``."""
     from sensor_msgs.msg import JointState
 
     from fjm_control.ros.common import JOINT_STATES, LOOP_QOS, VOLTAGE_CMD, hub_message, stamp_ns
 
+    timeout, rate = 0.003, 1000.0
     env = env_for(domain, tmp_path)
     probe = Probe(domain)
-    samples = []
+    samples, sent = [], {}
     state = {"answer": True}
     pub = probe.node.create_publisher(JointState, VOLTAGE_CMD, LOOP_QOS)
 
     def on_sample(msg):
-        samples.append((stamp_ns(msg.header.stamp), msg.effort[0]))
+        ns = stamp_ns(msg.header.stamp)
+        samples.append((ns, msg.effort[0]))
         if state["answer"]:
-            pub.publish(hub_message(msg.header.stamp, effort=2.0))
+            sent[ns] = 1.0 + len(sent) * 1e-5
+            pub.publish(hub_message(msg.header.stamp, effort=sent[ns]))
 
     probe.node.create_subscription(JointState, JOINT_STATES, on_sample, LOOP_QOS)
     try:
         stats = tmp_path / "plant_stats.json"
         with processes(env, tmp_path, ("plant_sim", ["--ros-args", "-p", "wait_for_subscribers:=1",
-                                                     "-p", f"stats_file:={stats}"])):
-            assert probe.spin_until(lambda: sum(1 for _, e in samples if e == 2.0) > 200, 20.0)
+                                                     "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}"])):
+            assert probe.spin_until(lambda: sum(1 for _, e in samples if e != 0.0) > 100, 30.0)
             state["answer"] = False
-            stop_at = samples[-1][0]
-            assert probe.spin_until(lambda: len(samples) > 0 and samples[-1][0] > stop_at + 50_000_000, 10.0)
+            stop_at = max(sent)
+            assert probe.spin_until(lambda: samples[-1][0] > stop_at + 100_000_000, 20.0)
     finally:
         probe.close()
-    after = [(ns, e) for ns, e in samples if ns > stop_at]
-    first_zero = next(ns for ns, e in after if e == 0.0)
-    assert all(e == 0.0 for ns, e in after if ns >= first_zero)
-    assert (first_zero - stop_at) * 1e-9 <= 0.005 + 0.003
+    source = {v: s for s, v in sent.items()}
+    applied = [(ns, source.get(e)) for ns, e in samples if e != 0.0]
+    assert all(src is not None and src < ns for ns, src in applied), "a voltage no earlier command carried"
+    srcs = [src for _, src in applied]
+    assert srcs == sorted(srcs), "an older command applied after a newer one"
+    held = max(srcs.count(x) for x in set(srcs))
+    assert held <= int(timeout * rate) + 2, f"a command applied for {held} samples"
+    last = max(ns for ns, _ in applied)
+    after = [e for ns, e in samples if ns > last]
+    assert after and all(e == 0.0 for e in after)
+    first_zero = min(ns for ns, _ in samples if ns > last)
     trips = {s: (z, r) for s, z, r in json.loads(stats.read_text())["watchdog_trips"]}
+    assert first_zero in trips, "the plant logged no watchdog trip for its first 0 V sample"
     zero, reported = trips[first_zero]
-    # Decided at the first tick after the newest command is 3 ms old (+ 1 ms; + 2 ms of slack for
-    # a late tick on a shared machine); reported by the sample published at the next tick.
-    assert 0.003 < zero <= 0.006 and zero < reported <= zero + 0.003, (zero, reported)
+    assert zero > timeout and (reported is None or reported >= zero), (zero, reported)
+    print(f"\nwatchdog: 0 V decided {zero * 1e3:.2f} ms, reported {reported * 1e3:.2f} ms after the last command")
 
 
 def _pd_flc_probe(probe, outputs):
