@@ -145,3 +145,23 @@ def test_passive_mode_moves_nothing():
     st = statuses(verdicts)
     assert all(st[k] == "n/a" for k in dc.MOVING_CLAUSES)
     assert all(st[k] == "pass" for k in ALL_CLAUSES - set(dc.MOVING_CLAUSES))
+
+
+def passive(stamps_ns, rx_ns=None):
+    rx_ns = stamps_ns if rx_ns is None else rx_ns
+    return [dc.Sample(s, r, ("hub", "deflection"), (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), "passive")
+            for s, r in zip(stamps_ns, rx_ns)]
+
+
+def test_rate_and_jitter_clauses_on_synthetic_stamps():
+    c = dc.Contract()
+    grid = [k * 1_000_000 for k in range(500)]
+    st = lambda ss, rx=None: (dc._rate(passive(ss, rx), c).status, dc._jitter(passive(ss, rx), c).status)
+    assert st(grid) == ("pass", "pass")
+    assert st(grid[::2]) == ("fail", "pass")
+    assert st(grid, [2 * g for g in grid]) == ("fail", "pass")
+    shaken = [g + (400_000 if k % 2 else 0) for k, g in enumerate(grid)]
+    jit = dc._jitter(passive(shaken), c)
+    assert jit.figures["stamp_dev_us"]["p99"] == pytest.approx(400.0)
+    assert st(grid[:9]) == ("fail", "fail")
+
