@@ -10,7 +10,7 @@ import sys
 import pytest
 from rosgraph import BIN, Probe, env_for, new_domain
 
-RECORDING = pathlib.Path(__file__).parent / "broken_drivers" / "_recording.py"
+RECORDING = pathlib.Path(__file__).parents[1] / "broken_drivers" / "_recording.py"
 
 
 # ---------------------------------------------------------------------------- the node as a process

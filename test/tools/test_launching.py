@@ -7,7 +7,7 @@ from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.tools.launching import overrides
 from fjm_control.tools.run import REALTIME_LEAD_S, RunSpec, node_args
 
-LAUNCH = pathlib.Path(__file__).resolve().parents[1] / "launch"
+LAUNCH = pathlib.Path(__file__).resolve().parents[2] / "launch"
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)

@@ -15,7 +15,7 @@ from fjm_control.nodes.reference import ReferenceConfig
 from fjm_control.nodes.zvdd_shaper import ShaperNodeConfig
 from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
 
-CONFIG = pathlib.Path(__file__).resolve().parents[1] / "config"
+CONFIG = pathlib.Path(__file__).resolve().parents[2] / "config"
 SCHEME_FILES = ("pd_flc.yaml", "pd_flc_flc.yaml", "pd_flc_is.yaml")
 
 DEFAULTS = {
