@@ -27,8 +27,8 @@ from fjm_control.core.fuzzy import (
     clipped_union_moments,
     triangle,
 )
-from fjm_control.core.calibrated import NC_FLC_CALIBRATED
-from fjm_control.core.controllers import NCFLC
+
+from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLC
 from fjm_control.core.rulebases import (
     NC_FLC_TABLE,
     PD_FLC_RULES,
@@ -620,7 +620,7 @@ def _compiled_entries():
 def test_fifty_retunes_keep_the_compile_cache_bounded_and_results_identical():
     assert 1 <= COMPILE_CACHE_SIZE < 50
     probe = [(0.3, 0.004, 0.1), (-0.05, 0.011, 0.5), (1.5, -0.02, 2.0), (0.0, 0.0, 0.0)]
-    nc = NCFLC(NC_FLC_CALIBRATED)
+    nc = NCFLC(NC_FLC_LITERAL)
     first = [nc(a, 1e-3, r) for a, r, _ in probe]
     seen = {}
     for n in range(50):
