@@ -110,10 +110,10 @@ class Guard:
         """Whether a command received ``age`` s ago may still be applied."""
         return age <= self.command_timeout
 
-    def output(self, theta: float, command: float | None, age: float) -> float:
+    def output(self, theta: float, command: float | None, age: float | None) -> float:
         """Voltage (V) to hold next, after a sample with hub angle ``theta`` (rad), for the newest
-        ``command`` (V, None if none yet) received ``age`` s ago."""
-        v = self.clamp(command) if command is not None and self.fresh(age) else 0.0
+        ``command`` (V, None if none yet) received ``age`` s ago (None: lock-step, no watchdog)."""
+        v = self.clamp(command) if command is not None and (age is None or self.fresh(age)) else 0.0
         return self.hub.gate(theta, v)
 
 
@@ -218,26 +218,24 @@ class DriverCore:
             self.stats["watchdog_zero"] += 1
         self.watchdog_tripped = self.trips.update(fresh, now, received, report_stamp_ns)
         self.applied = cmd if fresh else None
-        with self._hub_lock:
-            trips = g.hub.trips
-            v = g.output(self.theta, cmd[0] if cmd is not None else None, age)
-            self.hub_latched = g.hub.trips != trips
-            tripped = g.hub.tripped
-        if tripped:
-            self.stats["hub_zero"] += 1
-        self.held = self.device.write(v)
-        return self.held
+        return self._write(cmd[0] if cmd is not None else None, age)
 
     def hold(self, volts: float) -> float:
         """Write ``volts`` (V) for the next period through the clamp and the hub latch, without
         the watchdog: a command that answers the newest sample in lock-step; returns it (V, as
         applied)."""
+        return self._write(volts, None)
+
+    def _write(self, command: float | None, age: float | None) -> float:
+        """The guard's output for ``command`` (V) of ``age`` (s; None: no watchdog) to the device,
+        the hub latch under its lock; the voltage applied (V)."""
         g = self.guard
+        hub = g.hub
         with self._hub_lock:
-            trips = g.hub.trips
-            v = g.hub.gate(self.theta, g.clamp(volts))
-            self.hub_latched = g.hub.trips != trips
-            tripped = g.hub.tripped
+            trips = hub.trips
+            v = g.output(self.theta, command, age)
+            self.hub_latched = hub.trips != trips
+            tripped = hub.tripped
         if tripped:
             self.stats["hub_zero"] += 1
         self.held = self.device.write(v)

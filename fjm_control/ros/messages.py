@@ -24,6 +24,24 @@ def set_stamp_ns(stamp: Any, ns: int) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
+def sample_message() -> JointState:
+    """An empty plant sample: names [hub, deflection]; fill it with :func:`fill_sample`."""
+    msg = JointState()
+    msg.name = list(JOINT_NAMES)
+    return msg
+
+
+def fill_sample(msg: JointState, ns: int, state: tuple[float, float, float, float], held: float) -> JointState:
+    """``msg`` stamped ``ns`` (ns) with ``state`` (theta, alpha: rad; their rates: rad/s) and
+    ``effort = [held, 0]`` (V, applied during the period that ended at the stamp)."""
+    set_stamp_ns(msg.header.stamp, ns)
+    th, al, thd, ald = state
+    msg.position = [th, al]
+    msg.velocity = [thd, ald]
+    msg.effort = [held, 0.0]
+    return msg
+
+
 def schedule_message(schedule: StepSchedule) -> Float64MultiArray:
     """The schedule as ``[t_0, r_0, t_1, r_1, ...]`` (s, rad), the initial value at t = 0 first."""
     msg = Float64MultiArray()

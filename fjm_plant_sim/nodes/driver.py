@@ -31,8 +31,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fjm_control.core.messages import BadMessage, read_command
-from fjm_control.core.topics import JOINT_NAMES, JOINT_STATES, VOLTAGE_CMD
-from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
+from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
+from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
 from fjm_control.ros.spin import run_node
@@ -78,8 +78,7 @@ class DriverNode(LifecycleNode):
         self.period = 1.0 / c.rate_hz
         self.core: DriverCore | None = None
         self.bad = BadInputCounter(self)
-        self._msg = JointState()
-        self._msg.name = list(JOINT_NAMES)
+        self._msg = sample_message()
         self._last_ns = -1
         self._epoch: tuple[int, float] | None = None
         self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
@@ -190,13 +189,7 @@ class DriverNode(LifecycleNode):
 
     def make_message(self, ns: int, state: State, held: float) -> JointState:
         """The sample message: names [hub, deflection], effort = [held V, 0]."""
-        msg = self._msg
-        set_stamp_ns(msg.header.stamp, ns)
-        th, al, thd, ald = state
-        msg.position = [th, al]
-        msg.velocity = [thd, ald]
-        msg.effort = [held, 0.0]
-        return msg
+        return fill_sample(self._msg, ns, state, held)
 
     def tick(self) -> None:
         core = self.core

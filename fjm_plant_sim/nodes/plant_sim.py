@@ -38,8 +38,8 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from fjm_control.core.messages import BadMessage, check_answer_stamp, read_command, read_stamp
-from fjm_control.core.topics import JOINT_NAMES, JOINT_STATES, VOLTAGE_CMD
-from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
+from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
+from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
 from fjm_control.ros.spin import run_node
@@ -106,8 +106,7 @@ class PlantSimNode(Node):
         self.stats = LoopStats(self.dt)
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
-        self._msg = JointState()
-        self._msg.name = list(JOINT_NAMES)
+        self._msg = sample_message()
         self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.cmd_sub = self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS)
         self.create_service(Trigger, RESET, self.on_reset)
@@ -130,12 +129,7 @@ class PlantSimNode(Node):
 
     def publish(self, ns: int, state: State, held: float) -> None:
         """Send the sample stamped ``ns`` (ns): ``state`` (rad, rad/s), ``held`` (V) in ``effort[0]``."""
-        msg = self._msg
-        set_stamp_ns(msg.header.stamp, ns)
-        th, al, thd, ald = state
-        msg.position = [th, al]
-        msg.velocity = [thd, ald]
-        msg.effort = [held, 0.0]
+        msg = fill_sample(self._msg, ns, state, held)
         self.stats.published(ns, time.monotonic())
         self.core.published(time.monotonic())
         self.pub.publish(msg)
