@@ -10,8 +10,6 @@ set -euo pipefail
 ROOT=$(cd "${1:-$(dirname "$0")/..}" && pwd)
 PY=$ROOT/.venv/bin/python
 PKG=fjm_control
-EXES=(fjm plant_sim reference zvdd_shaper pd_flc nc_flc mixer recorder composed fjm_driver)
-SCHEMES=(pd_flc pd_flc_flc pd_flc_is)
 
 failures=0
 pass() { echo "PASS: $*"; }
@@ -26,6 +24,11 @@ if [ ! -x "$PY" ] || [ ! -x "$ROOT/.venv/bin/colcon" ]; then
     echo "FAIL: $ROOT/.venv/bin/python and colcon (./dev test installs requirements-test.txt)"
     exit 1
 fi
+
+# The executables and schemes, from the one node table.
+GRAPH="$ROOT/fjm_control/core/graph.py"
+read -r -a EXES <<< "fjm $("$PY" -c 'import runpy, sys; print(*runpy.run_path(sys.argv[1])["EXECUTABLES"])' "$GRAPH")"
+read -r -a SCHEMES <<< "$("$PY" -c 'import runpy, sys; print(*runpy.run_path(sys.argv[1])["SCHEME_NODES"])' "$GRAPH")"
 
 WS=$(mktemp -d "${TMPDIR:-/tmp}/fjm_colcon_ws.XXXXXX")
 SIM_PID=
