@@ -12,33 +12,33 @@ STATS_WINDOW = 600_000
 long run on hardware keeps bounded memory."""
 
 
-class LoopStats:
-    """What ``plant_sim`` counts and times, on the clock of ``time.monotonic`` (s).
+LATENCY_WARNING = 0.0025
+"""s: half the smallest delay margin of the paper's schemes at 1 kHz (5 ms, PD-FLC-FLC;
+:mod:`fjm_control.offline.delay_margin`), the default threshold of the latency warning of
+``plant_sim`` and ``fjm_driver``; ``fjm run`` sets half its own scheme's margin."""
 
-    Samples are published by the sample loop and answered on the executor
-    thread: the sent times and the newest stamp are kept under one lock.
-    ``counts``: ``samples`` published (re-sends included), ``stale_in_control``
-    (periods at 0 V by the watchdog while commands flow), ``late`` (the
-    applied command answered an older sample than the one before),
-    ``lockstep_timeouts``.
+
+class SentSamples:
+    """When each of the last ``keep`` samples was sent, so a command's latency can be measured
+    (s, ``time.monotonic``), and how many answers came later than ``warn_above`` (s; 0 = never).
+
+    Samples are sent by the sample loop and answered on the executor thread: the sent times
+    and the newest stamp are kept under one lock.
     """
 
-    def __init__(self, dt: float) -> None:
-        self.dt = dt
-        self.counts = {"samples": 0, "stale_in_control": 0, "late": 0, "lockstep_timeouts": 0}
-        self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
-        self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
+    def __init__(self, warn_above: float = 0.0, keep: int = 256) -> None:
+        self.warn_above = warn_above
+        self.keep = keep
+        self.over = 0
         self._lock = threading.Lock()
         self._sent: dict[int, float] = {}
         self._newest_ns: int | None = None
-        self._stale_pending = 0
-        self._had_command = False
 
     def published(self, ns: int, now: float) -> None:
         """The sample stamped ``ns`` (ns) was sent at ``now`` (s)."""
         with self._lock:
             self._sent[ns] = now
-            if len(self._sent) > 256:
+            if len(self._sent) > self.keep:
                 del self._sent[next(iter(self._sent))]
             self._newest_ns = ns
 
@@ -47,12 +47,62 @@ class LoopStats:
         with self._lock:
             return self._newest_ns
 
-    def answered(self, ns: int, now: float) -> None:
-        """A command answering the sample stamped ``ns`` arrived at ``now`` (s): its latency."""
+    def answered(self, ns: int, now: float) -> float | None:
+        """The latency (s) of a command answering the sample stamped ``ns`` that arrived at ``now``
+        (s); None for a sample not sent or already answered."""
         with self._lock:
             sent = self._sent.pop(ns, None)
-        if sent is not None:
-            self.latency_s.append(now - sent)
+        if sent is None:
+            return None
+        latency = now - sent
+        if 0.0 < self.warn_above < latency:
+            self.over += 1
+        return latency
+
+    def late(self, latency: float | None) -> bool:
+        """Whether ``latency`` (s) passes the warning threshold."""
+        return latency is not None and 0.0 < self.warn_above < latency
+
+    def message(self, latency: float) -> str:
+        """The warning for a command ``latency`` (s) past the threshold."""
+        return (f"command latency {latency * 1e3:.1f} ms passes {self.warn_above * 1e3:g} ms (half the "
+                f"scheme's delay margin): the loop is near the delay its controllers tolerate "
+                f"({self.over} such commands so far)")
+
+
+class LoopStats:
+    """What ``plant_sim`` counts and times, on the clock of ``time.monotonic`` (s).
+
+    ``sent`` (:class:`SentSamples`) times the answers; ``counts``: ``samples`` published (re-sends included), ``stale_in_control``
+    (periods at 0 V by the watchdog while commands flow), ``late`` (the
+    applied command answered an older sample than the one before),
+    ``lockstep_timeouts``.
+    """
+
+    def __init__(self, dt: float, warn_above: float = 0.0) -> None:
+        self.dt = dt
+        self.counts = {"samples": 0, "stale_in_control": 0, "late": 0, "lockstep_timeouts": 0}
+        self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
+        self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
+        self.sent = SentSamples(warn_above)
+        self._stale_pending = 0
+        self._had_command = False
+
+    def published(self, ns: int, now: float) -> None:
+        """The sample stamped ``ns`` (ns) was sent at ``now`` (s)."""
+        self.sent.published(ns, now)
+
+    def newest_ns(self) -> int | None:
+        """The stamp (ns) of the newest sample published, None before the first."""
+        return self.sent.newest_ns()
+
+    def answered(self, ns: int, now: float) -> float | None:
+        """A command answering the sample stamped ``ns`` arrived at ``now`` (s): its latency (s),
+        kept for :meth:`timing` (None: not a sample sent and unanswered)."""
+        latency = self.sent.answered(ns, now)
+        if latency is not None:
+            self.latency_s.append(latency)
+        return latency
 
     def ticked(self, now: float) -> None:
         """A real-time tick began at ``now`` (s)."""

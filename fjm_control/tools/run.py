@@ -28,6 +28,7 @@ import numpy as np
 
 from fjm_control.core.graph import EXECUTABLES, SAMPLE_READERS, SCHEME_NODES, sample_readers
 from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.steps import first_step_time
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
@@ -171,6 +172,8 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
     if node == "plant_sim":
         sets["wait_for_subscribers"] = str(sample_readers(spec.scheme) + 2 + (spec.bag is not None))
         sets["stats_file"] = str(logdir / "plant_stats.json")
+        rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
+        sets["latency_warning"] = repr(delay_margin(spec.scheme, 1.0 / rate).ms / 2e3)
     if spec.lockstep:
         if node == "plant_sim":
             sets |= {"lockstep": "true", "duration": repr(float(spec.duration))}
@@ -386,6 +389,7 @@ def run(spec: RunSpec, log=print) -> dict:
     if lockstep:
         result["run"]["speed_x_realtime"] = duration / wall
     result["run"]["cpu_pct"] = cpu
+    result["run"]["delay_margin_ms"] = delay_margin(scheme, 1.0 / rate).ms
     stats = logdir / "plant_stats.json"
     if stats.exists():
         result["run"]["plant"] = json.loads(stats.read_text())
@@ -476,6 +480,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{m['overshoot_pct']:.2f} %, max |deflection| {m['max_abs_deflection_deg']:.2f} deg")
     print("modes: " + ", ".join(f"{x['freq_hz']:.2f} Hz @ {x['magnitude_db']:.1f} dB" for x in m["modes"]
                                 if x["freq_hz"] is not None))
+    lat = r.get("plant", {}).get("latency_us")
+    if lat is not None:
+        print(f"command latency p50/p99/max {lat['p50'] * 1e-3:.2f} / {lat['p99'] * 1e-3:.2f} / "
+              f"{lat['max'] * 1e-3:.2f} ms against a delay margin of {r['delay_margin_ms']:g} ms"
+              + ("" if lat["max"] * 1e-3 < r["delay_margin_ms"] else
+                 " (max beyond it: the response may not be the paper's)"))
     if "bag" in r:
         b = r["bag"]
         print(f"bag {b['path']} ({b['storage']}): {b['joint_states_recorded']} joint states of "

@@ -30,7 +30,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fjm_control.core.messages import BadMessage, read_command
+from fjm_control.core.messages import BadMessage, read_command, read_stamp
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message
 from fjm_control.ros.parameters import declare_config
@@ -40,6 +40,7 @@ from fjm_control.core.params import check, spec
 
 from fjm_plant_sim.device import Device, DeviceError, State, device_classes, device_names
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
+from fjm_plant_sim.stats import LATENCY_WARNING, SentSamples
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
@@ -61,6 +62,10 @@ class DriverConfig:
                                     "0 = off (simulated devices only)")
     autostart: bool = spec(True, choices=(False, True), read_only=True,
                            doc="configure and activate at start-up")
+    latency_warning: float = spec(LATENCY_WARNING, 0.0, 10.0, unit="s", read_only=True,
+                                  doc="warn (throttled) when a command arrives later than this after "
+                                      "its sample; 0 = never. Default: half the smallest delay margin "
+                                      "of the paper's schemes at 1 kHz (fjm reproduce)")
 
     def __post_init__(self) -> None:
         check(self)
@@ -78,6 +83,7 @@ class DriverNode(LifecycleNode):
         self.period = 1.0 / c.rate_hz
         self.core: DriverCore | None = None
         self.bad = BadInputCounter(self)
+        self.sent = SentSamples(c.latency_warning)
         self._msg = sample_message()
         self._last_ns = -1
         self._epoch: tuple[int, float] | None = None
@@ -169,8 +175,16 @@ class DriverNode(LifecycleNode):
         except BadMessage as exc:
             self.bad(str(exc))
             return
-        if self.core is not None:
-            self.core.command(v, time.monotonic())
+        if self.core is None:
+            return
+        now = time.monotonic()
+        self.core.command(v, now)
+        try:
+            latency = self.sent.answered(read_stamp(msg.header.stamp), now)
+        except BadMessage:
+            return
+        if self.sent.late(latency):
+            self.get_logger().warning(self.sent.message(latency), throttle_duration_sec=1.0)
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.core is None:
@@ -201,7 +215,9 @@ class DriverNode(LifecycleNode):
             if not all(-math.inf < v < math.inf for v in state):
                 raise DeviceError(f"non-finite reading {state}")
             msg = self.make_message(ns, state, held)
-            core.published(time.monotonic())
+            now = time.monotonic()
+            core.published(now)
+            self.sent.published(ns, now)
             self.pub.publish(msg)
             core.actuate(time.monotonic())
             if core.watchdog_tripped:
@@ -224,7 +240,8 @@ class DriverNode(LifecycleNode):
         return self._state_machine.current_state[1]
 
     def on_exit(self) -> None:
-        stats = {**self.core.stats, "watchdog": self.core.trips.summary()} if self.core is not None else {}
+        stats = ({**self.core.stats, "watchdog": self.core.trips.summary(), "latency_warnings": self.sent.over}
+                 if self.core is not None else {})
         if self.lifecycle_state() != "finalized":
             self.trigger_shutdown()
         self.get_logger().info(f"fjm_driver stopping at 0 V: {stats}, bad input {self.bad.counts}")

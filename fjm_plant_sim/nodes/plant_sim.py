@@ -49,7 +49,7 @@ from fjm_plant_sim.clock import SampleClock
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig, State
 from fjm_plant_sim.model import PROFILES, profile
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import LoopStats
+from fjm_plant_sim.stats import LATENCY_WARNING, LoopStats
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,6 +81,10 @@ class PlantSimConfig:
                                          "source) are matched")
     hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
                                 doc="|hub angle| beyond this latches 0 V until /fjm/reset; 0 = off")
+    latency_warning: float = spec(LATENCY_WARNING, 0.0, 10.0, unit="s", read_only=True,
+                                  doc="warn (throttled) when a command arrives later than this after "
+                                      "its sample; 0 = never. Default: half the smallest delay margin "
+                                      "of the paper's schemes at 1 kHz (fjm reproduce)")
 
     def __post_init__(self) -> None:
         check(self)
@@ -103,7 +107,7 @@ class PlantSimNode(Node):
         device.open()
         self.core = DriverCore(device, Guard(device.output_limit, c.command_timeout,
                                              math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None))
-        self.stats = LoopStats(self.dt)
+        self.stats = LoopStats(self.dt, c.latency_warning)
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
         self._msg = sample_message()
@@ -161,7 +165,8 @@ class PlantSimNode(Node):
         return {"samples": n["samples"], "watchdog_zero": core.stats["watchdog_zero"],
                 "stale_in_control": n["stale_in_control"], "late": n["late"],
                 "lockstep_timeouts": n["lockstep_timeouts"], "hub_trips": core.guard.hub.trips,
-                "bad_input": dict(self.bad.counts), "watchdog": core.trips.summary(), **self.stats.timing()}
+                "bad_input": dict(self.bad.counts), "watchdog": core.trips.summary(),
+                "latency_warnings": self.stats.sent.over, **self.stats.timing()}
 
     def on_exit(self) -> None:
         self.loop.stop()
@@ -216,8 +221,10 @@ class RealTimeLoop(_Loop):
         cmd = self.core.newest
         check_answer_stamp(ns, cmd[2] if cmd is not None else self.t0_ns, self.node.stats.newest_ns())
         now = time.monotonic()
-        self.node.stats.answered(ns, now)
+        latency = self.node.stats.answered(ns, now)
         self.core.command(volts, now, ns)
+        if self.node.stats.sent.late(latency):
+            self.node.get_logger().warning(self.node.stats.sent.message(latency), throttle_duration_sec=1.0)
 
     def tick(self) -> None:
         if self.finished:

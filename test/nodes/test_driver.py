@@ -137,8 +137,9 @@ def test_lifecycle_transitions_gate_the_loop_and_every_way_down_writes_0_volts(d
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_while_driving_ends_at_0_volts(sig, domain, tmp_path):
+    """Also: with a 1 ns latency threshold every answer is past it, and the driver says so."""
     env = env_for(domain, tmp_path)
-    p = start_recording(env, tmp_path)
+    p = start_recording(env, tmp_path, "-p", "latency_warning:=1e-9")
     bench = Bench(domain)
     try:
         bench.volts = 4.0
@@ -149,6 +150,8 @@ def test_a_signal_while_driving_ends_at_0_volts(sig, domain, tmp_path):
         code = stop(p, sig)
     assert code == 0, log_of(tmp_path)
     assert trace(tmp_path)[-2:] == ["write 0.0", "close"], trace(tmp_path)[-5:]
+    assert "command latency" in log_of(tmp_path)
+    assert "'latency_warnings': 0" not in log_of(tmp_path) and "'latency_warnings': " in log_of(tmp_path)
 
 
 @pytest.mark.parametrize("fault, words", [("fail_after", "DeviceError: encoder cable unplugged"),

@@ -13,6 +13,7 @@ from rosgraph import BIN, Probe, env_for, processes
 from fjm_control.tools import run as fjm_run
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.offline.delay_margin import delay_margin
 
 
 def offline(scheme, delay, duration=5.0):
@@ -31,6 +32,7 @@ def test_lockstep_run_equals_the_offline_loop(scheme, domain, tmp_path):
     assert np.abs(x[:, 1] - ref.alpha[k]).max() <= 1e-9
     np.testing.assert_allclose(x[1:, 4], ref.u_applied[k[1:] - 1], rtol=0, atol=1e-9)
     assert res["run"]["samples"] == 5001
+    assert res["run"]["delay_margin_ms"] == delay_margin(scheme).ms
 
 
 RATE_HZ = 500.0
@@ -156,7 +158,8 @@ def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
     try:
         stats = tmp_path / "plant_stats.json"
         with processes(env, tmp_path, ("plant_sim", ["--ros-args", "-p", "wait_for_subscribers:=1",
-                                                     "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}"])):
+                                                     "-p", "hub_limit_deg:=0.0", "-p", "latency_warning:=1e-9",
+                                                     "-p", f"stats_file:={stats}"])):
             assert probe.spin_until(lambda: sum(1 for _, e in samples if e != 0.0) > 100, 30.0)
             state["answer"] = False
             stop_at = max(sent)
@@ -178,6 +181,9 @@ def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
     assert first_zero in trips, "the plant logged no watchdog trip for its first 0 V sample"
     zero, reported = trips[first_zero]
     assert zero > timeout and (reported is None or reported >= zero), (zero, reported)
+    answered = json.loads(stats.read_text())["latency_warnings"]
+    assert 0 < answered <= len(sent), "every answer is later than 1 ns after its sample: each is counted"
+    assert "command latency" in (tmp_path / "plant_sim.log").read_text()
     print(f"\nwatchdog: 0 V decided {zero * 1e3:.2f} ms, reported {reported * 1e3:.2f} ms after the last command")
 
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from fjm_plant_sim.stats import LoopStats
+from fjm_plant_sim.stats import LoopStats, SentSamples
 
 
 def test_latency_is_from_a_sample_sent_to_the_command_answering_it_once():
@@ -44,3 +44,20 @@ def test_rate_and_jitter_come_from_the_tick_times():
     t = s.timing()
     assert t["rate_hz"] == pytest.approx(3 / 3.5e-3)
     assert t["jitter_us"]["max"] == pytest.approx(500.0) and t["jitter_us"]["p50"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_sent_samples_time_each_answer_once_and_count_those_past_the_threshold():
+    s = SentSamples(warn_above=0.002, keep=3)
+    assert s.newest_ns() is None and s.answered(1, 0.0) is None
+    for k in range(5):
+        s.published(k, k * 0.001)
+    assert s.newest_ns() == 4
+    assert s.answered(0, 1.0) is None, "only the newest three are kept"
+    assert s.answered(3, 0.004) == pytest.approx(0.001) and not s.late(0.001)
+    assert s.answered(3, 0.004) is None, "a sample is answered once"
+    lat = s.answered(2, 0.0055)
+    assert lat == pytest.approx(0.0035) and s.late(lat) and s.over == 1
+    assert "3.5 ms passes 2 ms" in s.message(lat) and "1 such" in s.message(lat)
+    off = SentSamples()
+    off.published(0, 0.0)
+    assert not off.late(off.answered(0, 10.0)) and off.over == 0

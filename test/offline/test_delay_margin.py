@@ -1,0 +1,49 @@
+"""The delay margin: the criterion on metrics, and each scheme's margin from the offline loop."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.offline.delay_margin import CRITERION, Criterion, delay_margin, margins_ms, passes
+from fjm_plant_sim.stats import LATENCY_WARNING
+
+REF = {"overshoot_pct": 1.0, "max_abs_deflection_deg": 14.0, "settling_time_s": 0.5}
+
+
+def test_the_criterion_holds_each_tolerance_and_the_tail():
+    assert passes(REF, REF, (0.2, 0.05))
+    assert passes({**REF, "overshoot_pct": 2.9}, REF, (0.2, 0.05))
+    assert not passes({**REF, "overshoot_pct": 3.1}, REF, (0.2, 0.05))
+    assert not passes({**REF, "max_abs_deflection_deg": 15.1}, REF, (0.2, 0.05))
+    assert not passes({**REF, "settling_time_s": 0.61}, REF, (0.2, 0.05))
+    assert not passes(REF, REF, (0.2, 0.11)), "a tail that does not halve in a second"
+    assert passes(REF, REF, (0.001, 0.009)), "a response at rest"
+    assert not passes({**REF, "settling_time_s": math.nan}, REF, (0.2, 0.05))
+    assert not passes({**REF, "settling_time_s": None}, REF, (0.2, 0.05))
+    assert "overshoot within 2 pt" in CRITERION.describe()
+    assert not passes({**REF, "overshoot_pct": 1.6}, REF, (0.2, 0.05), Criterion(overshoot_pts=0.5))
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_each_delay_up_to_the_margin_passes_and_the_next_fails(scheme):
+    m = delay_margin(scheme)
+    assert m.samples >= 2, "the one-sample loop must tolerate at least one more sample"
+    assert [d for d, *_ in m.rows] == list(range(1, m.samples + 2))
+    assert all(ok for *_, ok in m.rows[:-1]) and not m.rows[-1][3]
+    assert m.ms == pytest.approx(m.samples * 1.0)
+
+
+def test_margins_at_500_hz_are_whole_periods_and_the_default_warning_is_half_the_smallest():
+    ms = margins_ms(2e-3)
+    assert set(ms) == set(SCHEMES) and all(v % 2.0 == 0.0 for v in ms.values())
+    assert LATENCY_WARNING == min(margins_ms().values()) / 2e3
+
+
+@pytest.mark.parametrize("kw, match", [(dict(scheme="nope"), "unknown scheme"), (dict(dt=0.0), "dt"),
+                                       (dict(duration=1.0), "duration")])
+def test_bad_arguments_are_refused(kw, match):
+    with pytest.raises(ValueError, match=match):
+        delay_margin(**({"scheme": "pd_flc"} | kw))
