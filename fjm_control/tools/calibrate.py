@@ -277,8 +277,31 @@ def main(argv: list[str] | None = None) -> int:
         "shaper_metrics": shp_m,
         "runtime_s": time.perf_counter() - t0,
     }
-    print(json.dumps(out, indent=None if a.json else 2))
+    if a.json:
+        print(json.dumps(out))
+        return 0
+    print(summary(out, a.objective))
     return 0
+
+
+def summary(out: dict, objective: str) -> str:
+    """The search's result as text: the calibrated shaper and nc-FLC with their metrics."""
+    s, nc = out["shaper"], out["nc_flc"]
+
+    def metrics(m: dict) -> str:
+        return (f"rise {m['rise_time_s']:.3f} s, settling {m['settling_time_s']:.3f} s, overshoot "
+                f"{m['overshoot_pct']:.2f} %, max |deflection| {m['max_abs_deflection_deg']:.2f} deg, mode 1 "
+                f"{m['modes'][0]['magnitude_db']:.1f} dB")
+
+    return "\n".join([
+        f"shaper: {s['name']}, wn {s['wn']:.4f} rad/s "
+        f"({s['wn'] / (2 * math.pi):.3f} Hz), zeta {s['zeta']:.4f}; score {out['shaper_score']:.4g}",
+        f"  PD-FLC-IS: {metrics(out['shaper_metrics'])}",
+        f"nc-FLC ({objective} objective): " + ", ".join(f"{k} {v:.6g}" if isinstance(v, float) else f"{k} {v}"
+                                                         for k, v in nc.items()) + f"; score {out['nc_flc_score']:.4g}",
+        f"  PD-FLC-FLC: {metrics(out['nc_flc_metrics'])}",
+        f"search took {out['runtime_s']:.1f} s; --json prints every figure of it",
+    ])
 
 
 if __name__ == "__main__":

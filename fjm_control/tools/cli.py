@@ -19,7 +19,8 @@ COMMANDS = {
 
 def usage() -> str:
     lines = ["usage: fjm COMMAND [options]", "", "commands:"]
-    lines += [f"  {name:<11} {doc}" for name, (_, doc) in COMMANDS.items()]
+    width = max(len(name) for name in COMMANDS) + 2
+    lines += [f"  {name:<{width}}{doc}" for name, (_, doc) in COMMANDS.items()]
     lines += ["", "fjm COMMAND --help describes a command's options."]
     return "\n".join(lines)
 
