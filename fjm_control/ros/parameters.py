@@ -70,3 +70,20 @@ def live_retune(node: Node, fields: Sequence[str], apply: Callable[[dict[str, An
         return SetParametersResult(successful=True)
 
     node.add_on_set_parameters_callback(cb)
+
+
+def unknown_overrides(node: Node) -> list[str]:
+    """The parameter overrides given to ``node`` (``-p``, ``--params-file``) that name none of the
+    parameters it declared, sorted: typos that would otherwise go unnoticed."""
+    overrides = getattr(node, "_parameter_overrides", {})
+    return sorted(name for name in overrides if not node.has_parameter(name))
+
+
+def warn_unknown_overrides(node: Node) -> None:
+    """Log a warning naming :func:`unknown_overrides` and the parameters ``node`` has."""
+    unknown = unknown_overrides(node)
+    if unknown:
+        known = sorted(node._parameters)
+        node.get_logger().warning(
+            f"{', '.join(unknown)}: no such parameter of {node.get_name()} (a typo in a name or a "
+            f"parameter file?), ignored; its parameters: {', '.join(known)}")

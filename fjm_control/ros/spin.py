@@ -14,7 +14,13 @@ from typing import Any, Callable, Sequence
 import rclpy
 from rclpy.node import Node
 
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+RCLError = _rclpy.RCLError
+"""What ``rclpy.init`` raises on ROS arguments it cannot use (an unparsable parameter file)."""
+
 from fjm_control.ros import entry, realtime
+from fjm_control.ros.parameters import warn_unknown_overrides
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -73,8 +79,21 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
     :mod:`fjm_control.ros.entry`), build the nodes, apply the real-time request of the environment,
     spin them together until a signal or a node is ``finished``, then destroy them and shut down.
 
-    Returns 0, or 2 when a node refuses its parameters (``prog: message`` on stderr)."""
-    rclpy.init(args=args)
+    Returns 0, or 2 when a parameter file cannot be read, the ROS arguments cannot be parsed or
+    a node refuses its parameters (``prog: message`` on stderr). Overrides that name no parameter
+    of a node are logged as a warning."""
+    for path in params_files(args):
+        try:
+            with open(path, "rb"):
+                pass
+        except OSError as exc:
+            print(f"{prog}: cannot read parameter file {path}: {exc.strerror}", file=sys.stderr)
+            return 2
+    try:
+        rclpy.init(args=args)
+    except RCLError as exc:
+        print(f"{prog}: the ROS arguments could not be used: {exc}", file=sys.stderr)
+        return 2
     stop: list[int] = []
     record_signals(stop)
     if entry.RECEIVED:
@@ -88,6 +107,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
         except ValueError as exc:
             print(f"{prog}: {exc}", file=sys.stderr)
             return 2
+        for node in nodes:
+            warn_unknown_overrides(node)
         for refused in realtime.from_environment():
             nodes[0].get_logger().warning(f"real-time request refused: {refused}")
         spin_nodes(nodes, stop)
@@ -97,6 +118,12 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
         if rclpy.ok():
             rclpy.try_shutdown()
     return 0
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The files named by ``--params-file`` among the ROS arguments of ``args``."""
+    ros = list(args[args.index("--ros-args"):]) if "--ros-args" in args else []
+    return [ros[i + 1] for i, a in enumerate(ros[:-1]) if a == "--params-file"]
 
 
 def run_node(factory: Callable[[], Node], argv: list[str] | None = None) -> int:

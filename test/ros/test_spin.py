@@ -46,3 +46,47 @@ def test_a_received_signal_ends_the_loop_before_until_is_asked(ros):
     make(ros, "node", on_exit=lambda: exited.append(1))
     spin_nodes(ros, [2], until=lambda: pytest.fail("until asked after a signal"))
     assert exited == [1]
+
+
+def test_a_missing_or_unparsable_parameter_file_is_named_and_exits_2(domain, tmp_path):
+    import subprocess
+
+    from rosgraph import BIN, env_for
+
+    env = env_for(domain, tmp_path)
+    missing = tmp_path / "missing.yaml"
+    p = subprocess.run([str(BIN / "pd_flc"), "--ros-args", "--params-file", str(missing)], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and f"cannot read parameter file {missing}" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("pd_flc: [unclosed\n")
+    p = subprocess.run([str(BIN / "pd_flc"), "--ros-args", "--params-file", str(bad)], env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "could not be used" in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_an_override_that_names_no_parameter_is_warned_with_the_parameters_there_are(domain, tmp_path):
+    import signal
+    import subprocess
+    import time
+
+    from rosgraph import BIN, env_for
+
+    env = env_for(domain, tmp_path)
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("mixer:\n  ros__parameters:\n    polcy: all\n")
+    log = tmp_path / "mixer.log"
+    with open(log, "w") as f:
+        p = subprocess.Popen([str(BIN / "mixer"), "--ros-args", "--params-file", str(typo), "-p", "scheme:=xyz"],
+                             env=env, stdout=f, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while "no such parameter" not in log.read_text() and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.1)
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(timeout=30)
+    text = log.read_text()
+    assert "polcy, scheme: no such parameter of mixer" in text, text
+    assert "policy" in text.split("its parameters:")[1]
