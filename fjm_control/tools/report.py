@@ -20,6 +20,7 @@ import sys
 
 import numpy as np
 
+from fjm_control.io.figures import finish_psd, plot_psd, shown
 from fjm_control.io.bag import BagError, BagRun, read_bag
 from fjm_control.offline.evaluation import deflection_psd, reference_modes, scheme_metrics
 from fjm_control.offline.steps import Step, schedule_steps
@@ -114,20 +115,19 @@ def write_figures(run: BagRun, result: dict, out: pathlib.Path) -> list[pathlib.
 
     fig = Figure(figsize=(8, 4))
     ax = fig.add_subplot()
+    curves = []
     for s, row in zip(steps, result["steps"]):
         keep = (st >= s.stamp_ns) & (st < s.end_ns)
         if "modes" not in row:
             continue
         f, p = deflection_psd(t[keep], x[keep, 1])
-        sel = (f >= 0.3) & (f <= 25.0)
-        line, = ax.plot(f[sel], p[sel], lw=1, label=f"step {row['step']} ({row['from_deg']:.0f}→"
-                                                     f"{row['to_deg']:.0f}°)")
-        for m in row["modes"]:
-            if m["freq_hz"] is not None and m["magnitude_db"] is not None:
-                ax.plot(m["freq_hz"], m["magnitude_db"], "v", color=line.get_color())
-                ax.annotate(f"{m['freq_hz']:.2f} Hz", (m["freq_hz"], m["magnitude_db"]),
-                            textcoords="offset points", xytext=(4, 6 + 9 * row["step"]), fontsize="x-small")
-    finish(fig, ax, "deflection_psd.png", "PSD of α (dB re 1 deg²/Hz)", "frequency (Hz)")
+        plot_psd(ax, f, p, f"step {row['step']} ({row['from_deg']:.0f}→{row['to_deg']:.0f}°)", row["modes"])
+        curves.append(shown(f, p))
+    if curves:
+        finish_psd(ax, curves, title)
+    fig.tight_layout()
+    paths.append(out / "deflection_psd.png")
+    fig.savefig(paths[-1], dpi=110)
 
     fig = Figure(figsize=(8, 4))
     ax = fig.add_subplot()

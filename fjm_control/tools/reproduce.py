@@ -13,6 +13,7 @@ from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.shapers import ShaperConfig
 from fjm_control.offline.closed_loop import SCHEMES, Run, simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLCConfig
+from fjm_control.io.figures import finish_psd, mark_frequencies, plot_psd, shown
 from fjm_control.offline.delay_margin import CRITERION, margins_ms
 from fjm_control.offline.evaluation import deflection_psd, reference_metrics, reference_modes, scheme_metrics
 
@@ -111,7 +112,7 @@ def table(metrics: dict) -> str:
     return "\n".join(rows)
 
 
-def write_figures(runs: dict[str, Run], out: pathlib.Path) -> list[pathlib.Path]:
+def write_figures(runs: dict[str, Run], out: pathlib.Path, metrics: dict | None = None) -> list[pathlib.Path]:
     """Figs 7-9 analogues (tip angle, deflection, deflection PSD), the three schemes overlaid."""
     import matplotlib
 
@@ -146,14 +147,13 @@ def write_figures(runs: dict[str, Run], out: pathlib.Path) -> list[pathlib.Path]
 
     fig = Figure(figsize=(7, 4))
     ax = fig.add_subplot()
+    curves = []
     for s, r in runs.items():
         f, p = deflection_psd(r.t, r.alpha)
-        keep = f <= 25.0
-        ax.plot(f[keep], p[keep], label=LABELS[s])
-    ax.set(xlabel="frequency (Hz)", ylabel="PSD of α (dB re 1 deg²/Hz)",
-           title="Power spectral density of deflection (cf. Fig. 9)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
+        plot_psd(ax, f, p, LABELS[s], (metrics or {}).get(s, {}).get("modes", ()))
+        curves.append(shown(f, p))
+    mark_frequencies(ax, [fr for fr, _ in paper.TABLE_IV["pd_flc"]["modes"]], "paper's PD-FLC modes")
+    finish_psd(ax, curves, "Power spectral density of deflection (cf. Fig. 9)")
     fig.tight_layout()
     paths.append(out / "deflection_psd.png")
     fig.savefig(paths[-1], dpi=120)
@@ -175,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"fjm reproduce: {exc}", file=sys.stderr)
         return 2
     if a.out is not None:
-        paths = write_figures(runs, a.out)
+        paths = write_figures(runs, a.out, metrics)
         from fjm_control.io.shaper_figures import write_robustness_figure
 
         paths.append(write_robustness_figure(a.out / "shaper_robustness.png", SHAPER_CALIBRATED.wn,
