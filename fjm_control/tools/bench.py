@@ -56,6 +56,7 @@ import statistics
 import sys
 import time
 import warnings
+from typing import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,6 +64,7 @@ import numpy as np
 from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
+from fjm_control.tools.progress import bar
 
 SIZES = (201, 2001, 20001)
 NC_RANGES = (1.2, 0.015, 447.0)
@@ -280,15 +282,30 @@ def _live(duration: float, plant_params: dict | None = None, **kw) -> dict:
         return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
 
 
-def bench_graph(cfg: Settings) -> dict:
-    """Parts (c)-(d): the PD-FLC-FLC graph in real time at 1 kHz in each configuration."""
-    return {name: _live(cfg.graph_s, **VARIANTS[name]) for name in cfg.variants}
+def bench_graph(cfg: Settings, step: Callable[[float], object] = lambda s: None) -> dict:
+    """Parts (c)-(d): the PD-FLC-FLC graph in real time at 1 kHz in each configuration;
+    ``step(seconds)`` after each run with the run's planned seconds."""
+    out = {}
+    for name in cfg.variants:
+        out[name] = _live(cfg.graph_s, **VARIANTS[name])
+        step(cfg.graph_s + LIVE_OVERHEAD_S)
+    return out
 
 
-def bench_scaling(cfg: Settings) -> dict:
+def bench_scaling(cfg: Settings, step: Callable[[float], object] = lambda s: None) -> dict:
     """Part (e): separate processes at 1, 2 and 5 kHz, and at 1 kHz with idle extra readers."""
-    return {"rate": {f"{r:g}": _live(cfg.scale_s, rate_hz=r) for r in RATES_HZ},
-            "idle_readers": {str(n): _live(cfg.scale_s, idle_readers=n) for n in IDLE_READERS}}
+    rate, readers = {}, {}
+    for r in RATES_HZ:
+        rate[f"{r:g}"] = _live(cfg.scale_s, rate_hz=r)
+        step(cfg.scale_s + LIVE_OVERHEAD_S)
+    for n in IDLE_READERS:
+        readers[str(n)] = _live(cfg.scale_s, idle_readers=n)
+        step(cfg.scale_s + LIVE_OVERHEAD_S)
+    return {"rate": rate, "idle_readers": readers}
+
+
+LIVE_OVERHEAD_S = 10.0
+"""s a live run takes beyond its response: start-up, discovery, the lead before the step, stop."""
 
 
 def _pcts(d: dict | None) -> str:
@@ -353,19 +370,31 @@ def report(res: dict) -> str:
     return "\n".join(lines)
 
 
-def run(quick: bool = False, live: bool = True) -> dict:
-    """Every part (``live=False``: without the ROS graph); the returned dict is what ``--json`` prints."""
+def run(quick: bool = False, live: bool = True, show_progress: bool = False) -> dict:
+    """Every part (``live=False``: without the ROS graph); the returned dict is what ``--json``
+    prints. ``show_progress``: a bar on a terminal, in planned seconds."""
     cfg = QUICK if quick else FULL
     t0 = time.perf_counter()
-    res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "machine": machine()},
-           "fuzzy": bench_fuzzy(cfg), "offline": bench_offline(cfg)}
+    planned = OFFLINE_PARTS_S * (0.3 if quick else 1.0)
     if live:
-        res["variants"] = bench_graph(cfg)
-        res["graph"] = res["variants"]["separate"]
-        res["composed"] = res["variants"]["composed"]
-        res["scaling"] = bench_scaling(cfg)
+        planned += len(cfg.variants) * (cfg.graph_s + LIVE_OVERHEAD_S)
+        planned += (len(RATES_HZ) + len(IDLE_READERS)) * (cfg.scale_s + LIVE_OVERHEAD_S)
+    with bar(round(planned), "fjm bench", enabled=show_progress, unit="s") as progress:
+        res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "machine": machine()},
+               "fuzzy": bench_fuzzy(cfg)}
+        res["offline"] = bench_offline(cfg)
+        progress.update(round(OFFLINE_PARTS_S * (0.3 if quick else 1.0)))
+        if live:
+            res["variants"] = bench_graph(cfg, progress.update)
+            res["graph"] = res["variants"]["separate"]
+            res["composed"] = res["variants"]["composed"]
+            res["scaling"] = bench_scaling(cfg, progress.update)
     res["settings"]["wall_s_total"] = time.perf_counter() - t0
     return res
+
+
+OFFLINE_PARTS_S = 60.0
+"""s the fuzzy-engine and offline parts take in a full run (about a third in ``--quick``)."""
 
 
 def machine() -> dict:
@@ -391,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--no-graph", action="store_true", help="skip the live ROS graph parts")
     args = parser.parse_args(argv)
-    res = run(quick=args.quick, live=not args.no_graph)
+    res = run(quick=args.quick, live=not args.no_graph, show_progress=not args.json)
     if args.json:
         json.dump(res, sys.stdout, indent=2, sort_keys=True)
         sys.stdout.write("\n")

@@ -59,6 +59,7 @@ from fjm_control.core import paper
 from fjm_control.core.shapers import ShaperConfig
 from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.controllers import NCFLCConfig
+from fjm_control.tools.progress import bar
 from fjm_control.offline.evaluation import reference_metrics, reference_modes, scheme_metrics
 
 FAMILIES: tuple[tuple[float, str], ...] = ((1.0, "measured"), (1.0, "difference"),
@@ -181,8 +182,10 @@ def nc_metrics(cfg: NCFLCConfig | None, ref: dict, duration: float = 5.0) -> dic
 def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_iters: int = 20,
               popsize: int = 8, refine_iters: int = 150, duration: float = 5.0,
               families: tuple[tuple[float, str], ...] = FAMILIES,
-              log: Callable[[str], None] = print) -> tuple[NCFLCConfig, dict, dict]:
-    """Differential evolution per (sign, rate) family, then Nelder-Mead from the best (docstring)."""
+              log: Callable[[str], None] = print,
+              step: Callable[[], object] | None = None) -> tuple[NCFLCConfig, dict, dict]:
+    """Differential evolution per (sign, rate) family, then Nelder-Mead from the best (docstring);
+    ``step()`` after each closed-loop run."""
     if objective not in ("targets", "paper"):
         raise ValueError(f"objective must be 'targets' or 'paper', got {objective!r}")
     ref = reference_metrics()
@@ -199,6 +202,8 @@ def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_
         def f(v: np.ndarray, sign: float = sign, rate: str = rate, b: np.ndarray = b) -> float:
             if np.any(v < b[:, 0]) or np.any(v > b[:, 1]):
                 return 1e6
+            if step is not None:
+                step()
             return obj(nc_metrics(_nc_from_vector(v, sign, rate), ref, duration))
 
         t0 = time.perf_counter()
@@ -232,14 +237,18 @@ def _evaluate_shaper(wn: float, zeta: float, ref: dict, duration: float) -> tupl
 
 
 def search_shaper(freqs_hz: np.ndarray, zetas: np.ndarray, duration: float = 5.0,
-                  log: Callable[[str], None] = print) -> tuple[ShaperConfig, dict, float, list[dict]]:
-    """Grid over (f_n, zeta) plus the open-loop and closed-loop mode candidates."""
+                  log: Callable[[str], None] = print,
+                  step: Callable[[], object] | None = None) -> tuple[ShaperConfig, dict, float, list[dict]]:
+    """Grid over (f_n, zeta) plus the open-loop and closed-loop mode candidates; ``step()`` after
+    each closed-loop run."""
     ref = reference_metrics()
     rows = []
     for fn in freqs_hz:
         for z in zetas:
             s, m = _evaluate_shaper(2 * math.pi * fn, float(z), ref, duration)
             rows.append({"freq_hz": float(fn), "zeta": float(z), "score": s, "metrics": m})
+            if step is not None:
+                step()
     best = min(rows, key=lambda r: r["score"])
     log(f"ZVDD grid: best f_n = {best['freq_hz']:.3f} Hz, zeta = {best['zeta']:.3f}, "
         f"score {best['score']:.4f}")
@@ -263,10 +272,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     freqs = np.linspace(2.5, 5.0, 6 if a.quick else 51)
     zetas = np.linspace(0.0, 0.3, 4 if a.quick else 31)
-    shp, shp_m, shp_s, _ = search_shaper(freqs, zetas, log=log)
-    mode1_max = shp_m["modes"][0]["magnitude_db"] - MODE1_MARGIN_DB  # targets_met uses the IS level itself
-    nc, nc_m, nc_info = search_nc(a.seed, mode1_max, objective=a.objective, de_iters=de_iters,
-                                  popsize=popsize, refine_iters=refine, log=log)
+    runs = len(freqs) * len(zetas) + len(FAMILIES) * (de_iters + 1) * popsize * len(NC_BOUNDS) + refine
+    with bar(runs, "fjm calibrate", enabled=not a.json, unit="run") as progress:
+        log = progress.write if not a.json else log
+        shp, shp_m, shp_s, _ = search_shaper(freqs, zetas, log=log, step=progress.update)
+        mode1_max = shp_m["modes"][0]["magnitude_db"] - MODE1_MARGIN_DB  # targets_met uses the IS level itself
+        nc, nc_m, nc_info = search_nc(a.seed, mode1_max, objective=a.objective, de_iters=de_iters,
+                                      popsize=popsize, refine_iters=refine, log=log, step=progress.update)
     out = {
         "nc_flc": {k: getattr(nc, k) for k in dataclasses.asdict(nc)},
         "nc_flc_score": nc_info["score_targets" if a.objective == "targets" else "score_paper"],

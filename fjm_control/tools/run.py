@@ -30,6 +30,7 @@ from fjm_control.core.graph import EXECUTABLES, SAMPLE_READERS, SCHEME_NODES, sa
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.steps import first_step_time
+from fjm_control.tools.progress import bar
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
@@ -291,9 +292,9 @@ def ros_env(transport: str | None = None) -> dict[str, str]:
     return env
 
 
-def run(spec: RunSpec, log=print) -> dict:
+def run(spec: RunSpec, log=print, progress=None) -> dict:
     """Run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log`` takes
-    the progress lines."""
+    the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so far."""
     scheme, duration, lockstep, out, bag = spec.scheme, spec.duration, spec.lockstep, spec.out, spec.bag
     idle_readers, plant = spec.idle_readers, spec.plant
     logdir = out / "logs" if out is not None else pathlib.Path(tempfile.mkdtemp(prefix="fjm_run_"))
@@ -346,9 +347,15 @@ def run(spec: RunSpec, log=print) -> dict:
             return True
         if lockstep:
             plant = procs.get("plant_sim", procs.get("composed"))
+            if progress is not None:
+                progress(min(duration, len(r.samples) / rate))
             return len(r.samples) >= n_expected or plant.poll() is not None
         step = _step_time_ns(r)
-        return step is not None and r.last_ns is not None and r.last_ns >= step + int(duration * 1e9)
+        if step is None or r.last_ns is None:
+            return False
+        if progress is not None:
+            progress(min(duration, max(0.0, (r.last_ns - step) * 1e-9)))
+        return r.last_ns >= step + int(duration * 1e9)
 
     t0 = time.monotonic()
     cpu: dict[str, float] = {}
@@ -463,7 +470,8 @@ def main(argv: list[str] | None = None) -> int:
         spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
                        transport=a.transport)
-        result = run(spec, log)
+        with bar(spec.duration, "fjm run", enabled=not a.json, unit="s") as shown:
+            result = run(spec, log if a.json else shown.write, progress=lambda s: shown.update(s - shown.n))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2
