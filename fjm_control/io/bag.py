@@ -17,6 +17,7 @@ the last.
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 from typing import Any, Iterable, Sequence
 
@@ -24,6 +25,7 @@ import numpy as np
 
 from fjm_control.core.messages import read_command, read_joint_sample, read_reference, read_schedule, read_stamp
 from fjm_control.core.reference import StepSchedule
+from fjm_control.offline.steps import Step, control_end, schedule_steps
 from fjm_control.core.topics import (
     CMD_PREFIX, JOINT_STATE_TYPE, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, SCHEDULE_TYPE,
     TOPIC_TYPES, VOLTAGE_CMD,
@@ -34,6 +36,11 @@ DISTROS = ("kilted", "jazzy", "humble")
 BAG_VERSION = {"kilted": 9, "jazzy": 8, "humble": 8}
 """rosbag2 metadata version each distro's ``ros2 bag record`` writes (humble writes 5; the
 closest the library offers is 8, which humble's reader also accepts)."""
+
+
+CONTROL_DURATION_KEY = "fjm.control_duration_s"
+"""``custom_data`` key of a bag recorded by ``fjm run``: seconds of control after the first step
+(:func:`fjm_control.offline.steps.control_end`)."""
 
 
 class BagError(ValueError):
@@ -106,6 +113,10 @@ class BagWriter:
         self._conns: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         self.closed = False
+
+    def set_custom(self, key: str, value: str) -> None:
+        """A ``custom_data`` entry of ``metadata.yaml`` (e.g. :data:`CONTROL_DURATION_KEY`)."""
+        self._writer.set_custom_data(key, value)
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[QosSpec] = ()) -> None:
         """Declare ``topic``; ``qos`` are the publishers' offered profiles (for metadata.yaml)."""
@@ -209,6 +220,42 @@ class BagRun:
     voltage_cmd: Series
     unusable: dict[str, int]
     duplicates: int
+    custom: dict[str, str] = dataclasses.field(default_factory=dict)
+    """``custom_data`` of ``metadata.yaml``"""
+
+    @property
+    def control_duration(self) -> float | None:
+        """Seconds of control after the first step, if the recorder was told (``fjm run``)."""
+        v = self.custom.get(CONTROL_DURATION_KEY)
+        try:
+            d = float(v) if v is not None else None
+        except ValueError:
+            return None
+        return d if d is not None and math.isfinite(d) and d > 0.0 else None
+
+    def steps(self) -> list[Step]:
+        """The reference's steps inside the recorded joint states, each window to the next step or
+        to where control ended (:func:`fjm_control.offline.steps.schedule_steps`, :meth:`control_end_ns`);
+        BagError without a schedule or joint states."""
+        sch = self.schedule
+        st = self.joints.stamp_ns
+        if sch is None:
+            raise BagError(f"{self.path}: no reference schedule (/fjm/reference) in the bag")
+        if len(st) == 0:
+            raise BagError(f"{self.path}: no usable joint states (/fjm/joint_states) in the bag")
+        first = schedule_steps(sch, st)
+        return schedule_steps(sch, st, self.control_end_ns(first[0].stamp_ns)) if first else first
+
+    def control_end_ns(self, first_step_ns: int) -> int | None:
+        """Where control ended (ns, exclusive): :attr:`control_duration` after the first step, else
+        one period after the last mixed command (the sample reporting its voltage), else None."""
+        d = self.control_duration
+        if d is not None:
+            return control_end(first_step_ns, d)
+        st = self.joints.stamp_ns
+        if len(self.voltage_cmd) and len(st) > 1:
+            return int(self.voltage_cmd.stamp_ns[-1]) + int(np.median(np.diff(st))) + 1
+        return None
 
     @property
     def schedule(self) -> StepSchedule | None:
@@ -280,7 +327,19 @@ def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
     finally:
         reader.close()
     return BagRun(path, storage, topics, Series.build(joints, 5), schedules, Series.build(shaped),
-                  {k: Series.build(v) for k, v in cmds.items()}, Series.build(vcmd), unusable, duplicates)
+                  {k: Series.build(v) for k, v in cmds.items()}, Series.build(vcmd), unusable, duplicates,
+                  _custom_data(path))
+
+
+def _custom_data(path: pathlib.Path) -> dict[str, str]:
+    import yaml
+
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return {}
+    custom = info.get("custom_data") if isinstance(info, dict) else None
+    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
 
 
 def _storage_of(path: pathlib.Path) -> str:

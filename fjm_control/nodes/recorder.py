@@ -20,7 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from fjm_control.io.bag import DISTROS, STORAGES, BagError, BagWriter, QosSpec
+from fjm_control.io.bag import CONTROL_DURATION_KEY, DISTROS, STORAGES, BagError, BagWriter, QosSpec
 from fjm_control.core.params import check, spec
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
 from fjm_control.ros.parameters import declare_config
@@ -37,6 +37,9 @@ class RecorderConfig:
                        doc="message definitions and metadata version of the bag")
     flush_period: float = spec(1.0, 0.01, 3600.0, unit="s", read_only=True,
                                doc="write buffered messages to disk this often")
+    control_duration: float = spec(0.0, 0.0, 1e7, unit="s", read_only=True,
+                                   doc="seconds of control after the first step, stored in the bag "
+                                       "for fjm report's step window (fjm run sets it); 0 = not known")
 
     def __post_init__(self) -> None:
         check(self)
@@ -81,6 +84,8 @@ class RecorderNode(Node):
         except BagError as exc:
             raise ValueError(f"recorder.output: {exc}") from None
         self.path = self.writer.path
+        if c.control_duration > 0.0:
+            self.writer.set_custom(CONTROL_DURATION_KEY, repr(c.control_duration))
         self.undecodable = 0
         for topic, msgtype in self.types.items():
             cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORDER_QOS)

@@ -87,3 +87,10 @@ def reference_modes(dt: float = 1e-3, duration: float = 5.0, delay: int = 0) -> 
     """Mode frequencies (Hz, NaN where none) of :func:`reference_metrics`."""
     return [m["freq_hz"] if m["freq_hz"] is not None else math.nan
             for m in reference_metrics(dt, duration, delay)["modes"]]
+
+
+def paper_metrics(scheme: str, t: np.ndarray, theta_rad: np.ndarray, alpha_rad: np.ndarray, dt: float) -> dict:
+    """:func:`scheme_metrics` by the paper's convention (Table IV): PD-FLC at its own modes, the
+    other schemes' levels read at PD-FLC's (:func:`reference_modes` at period ``dt`` s). What
+    ``fjm reproduce``, ``fjm run`` and ``fjm report`` print."""
+    return scheme_metrics(t, theta_rad, alpha_rad, reference_modes(dt) if scheme != "pd_flc" else None)

@@ -37,13 +37,17 @@ def step_times(t: ArrayLike, reference: ArrayLike, *, tol: float = 1e-9) -> NDAr
     return tt[change_indices(rf, tol=tol)]
 
 
-def schedule_steps(schedule: StepSchedule, stamp_ns: NDArray[np.int64]) -> list[Step]:
-    """The changes of ``schedule`` that fall inside the samples stamped ``stamp_ns`` (increasing).
+def schedule_steps(schedule: StepSchedule, stamp_ns: NDArray[np.int64],
+                   control_end_ns: int | None = None) -> list[Step]:
+    """The changes of ``schedule`` that fall inside the samples stamped ``stamp_ns`` (increasing):
+    the one definition of a step and its window that ``fjm run``, ``fjm report`` and
+    ``fjm identify`` share.
 
     A step starts at the first sample whose stamp, in float seconds as the nodes evaluate the
     schedule (``stamp_ns * 1e-9``), has reached the step time (one before the first sample
-    counts when at most 1 us before it); its window ends at the next step (or after the last
-    sample)."""
+    counts when at most 1 us before it); its window (``stamp_ns <= stamp < end_ns``) ends at the
+    next step or where control ends (``control_end_ns``, exclusive; None: after the last sample),
+    whichever is first: what follows is the plant coasting at 0 V, not the response."""
     secs = stamp_ns * 1e-9
     before = (schedule.initial, *schedule.values)
     changes = []
@@ -52,8 +56,16 @@ def schedule_steps(schedule: StepSchedule, stamp_ns: NDArray[np.int64]) -> list[
         i = int(np.searchsorted(secs, t, side="left"))
         if i < len(stamp_ns) and (i > 0 or secs[0] - t <= 1e-6):
             changes.append((int(stamp_ns[i]), before[k], schedule.values[k]))
-    ends = [ns for ns, _, _ in changes[1:]] + ([int(stamp_ns[-1]) + 1] if changes else [])
-    return [Step(ns, a, b, end) for (ns, a, b), end in zip(changes, ends)]
+    last = int(stamp_ns[-1]) + 1 if len(stamp_ns) else 0
+    stop = last if control_end_ns is None else min(last, int(control_end_ns))
+    ends = [min(ns, stop) for ns, _, _ in changes[1:]] + ([stop] if changes else [])
+    return [Step(ns, a, b, end) for (ns, a, b), end in zip(changes, ends) if ns < stop]
+
+
+def control_end(first_step_ns: int, duration_s: float) -> int:
+    """Where ``fjm run``'s control ends (ns, exclusive): ``duration_s`` after the first step's sample,
+    that sample included."""
+    return int(first_step_ns) + int(round(duration_s * 1e9)) + 1
 
 
 def first_step_time(schedule: StepSchedule) -> float:

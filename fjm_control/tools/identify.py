@@ -53,15 +53,20 @@ def command_delay(run: BagRun) -> int | None:
 
 
 def arrays(run: BagRun) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """t (s from the first sample), theta, alpha (rad) and the reference at each sample (rad)."""
+    """t (s from the first sample), theta, alpha (rad) and the reference at each sample (rad), up
+    to where control ended (:meth:`BagRun.steps`): the plant coasting at 0 V afterwards is not the
+    loop whose mode is identified."""
     st = run.joints.stamp_ns
     if len(st) < 2:
         raise BagError(f"{run.path}: too few joint states ({len(st)})")
     sch = run.schedule
     if sch is None:
         raise BagError(f"{run.path}: no reference schedule (/fjm/reference) in the bag")
+    steps = run.steps()
+    keep = st < steps[-1].end_ns if steps else np.ones(len(st), dtype=bool)
+    st = st[keep]
     ref = np.array([sch(ns * 1e-9) for ns in st.tolist()])
-    return (st - st[0]) * 1e-9, run.joints.values[:, 0], run.joints.values[:, 1], ref
+    return (st - st[0]) * 1e-9, run.joints.values[keep, 0], run.joints.values[keep, 1], ref
 
 
 def analyse(run: BagRun, profile: str = "paper", step: int | None = None, sigmas: float = 2.0,

@@ -22,43 +22,34 @@ import numpy as np
 
 from fjm_control.io.figures import finish_psd, plot_psd, shown
 from fjm_control.io.bag import BagError, BagRun, read_bag
-from fjm_control.offline.evaluation import deflection_psd, reference_modes, scheme_metrics
-from fjm_control.offline.steps import Step, schedule_steps
+from fjm_control.offline.evaluation import deflection_psd, paper_metrics, reference_modes, scheme_metrics
 
 MIN_WINDOW_SAMPLES = 50
 """A step followed by fewer samples than this is reported without metrics."""
 
 
-def steps_of(run: BagRun) -> list[Step]:
-    """The reference changes that fall inside the recorded joint states (:func:`schedule_steps`)."""
-    sch = run.schedule
-    st = run.joints.stamp_ns
-    if sch is None:
-        raise BagError(f"{run.path}: no reference schedule (/fjm/reference) in the bag")
-    if len(st) == 0:
-        raise BagError(f"{run.path}: no usable joint states (/fjm/joint_states) in the bag")
-    return schedule_steps(sch, st)
-
-
-def analyse(run: BagRun, modes_at: list[float] | None = None) -> dict:
+def analyse(run: BagRun, modes_at: list[float] | str | None = None) -> dict:
     """Metrics of every step of ``run``: ``{"bag", "scheme", "steps": [...], "schemes": {...}}``.
 
-    ``schemes`` holds the first step's metrics under the scheme's name, the layout of
-    ``fjm reproduce --json``."""
+    Each step's window is that of :meth:`BagRun.steps`; ``modes_at`` None reads the modes by the paper's
+    convention as ``fjm run`` does (:func:`fjm_control.offline.evaluation.paper_metrics`),
+    ``"peaks"`` at each step's own PSD peaks, a list at those frequencies (Hz). ``schemes``
+    holds the first step's metrics under the scheme's name, the layout of ``fjm reproduce --json``."""
     st = run.joints.stamp_ns
     x = run.joints.values
+    dt = float(np.median(np.diff(st))) / 1e9 if len(st) > 1 else math.nan
     rows = []
-    for i, s in enumerate(steps_of(run)):
+    for i, s in enumerate(run.steps()):
         keep = (st >= s.stamp_ns) & (st < s.end_ns)
         row = {"step": i, "t_step_s": (s.stamp_ns - int(st[0])) * 1e-9,
                "from_deg": math.degrees(s.initial), "to_deg": math.degrees(s.final),
-               "samples": int(keep.sum())}
+               "samples": int(keep.sum()), "window_ns": [s.stamp_ns, s.end_ns]}
         if keep.sum() >= MIN_WINDOW_SAMPLES:
             t = (st[keep] - st[keep][0]) * 1e-9
             row["window_s"] = float(t[-1])
-            row |= scheme_metrics(t, x[keep, 0], x[keep, 1], modes_at)
+            row |= (paper_metrics(run.scheme, t, x[keep, 0], x[keep, 1], dt) if modes_at is None else
+                    scheme_metrics(t, x[keep, 0], x[keep, 1], modes_at if modes_at != "peaks" else None))
         rows.append(row)
-    dt = float(np.median(np.diff(st))) * 1e-9 if len(st) > 1 else math.nan
     result = {
         "bag": str(run.path), "storage": run.storage, "scheme": run.scheme,
         "samples": int(len(st)), "sample_period_s": dt, "duplicates": run.duplicates,
@@ -83,7 +74,7 @@ def write_figures(run: BagRun, result: dict, out: pathlib.Path) -> list[pathlib.
     t0 = int(st[0])
     t = (st - t0) * 1e-9
     x = run.joints.values
-    steps = steps_of(run)
+    steps = run.steps()
     title = f"{run.scheme} — {run.path.name}"
     paths = []
 
@@ -164,15 +155,15 @@ def table(result: dict) -> str:
     return "\n".join(rows)
 
 
-def parse_modes(text: str | None, dt: float) -> list[float] | None:
-    if text is None:
-        return None
+def parse_modes(text: str | None, dt: float) -> list[float] | str | None:
+    if text is None or text == "peaks":
+        return text
     if text == "model":
         return reference_modes(dt)
     try:
         vals = [float(v) for v in text.split(",")]
     except ValueError:
-        raise BagError(f"--modes-at takes 'model' or comma-separated frequencies in Hz, got {text!r}") from None
+        raise BagError(f"--modes-at takes 'peaks', 'model' or comma-separated frequencies in Hz, got {text!r}") from None
     if not vals or not all(math.isfinite(v) and v > 0 for v in vals):
         raise BagError(f"--modes-at frequencies must be finite and > 0 Hz, got {text!r}")
     return vals
@@ -184,11 +175,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=pathlib.Path, default=None, help="directory for the PNG figures")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     ap.add_argument("--modes-at", default=None,
-                    help="read deflection levels at these frequencies (Hz, comma-separated) or 'model'")
+                    help="read deflection levels at these frequencies (Hz, comma-separated), 'model' (PD-FLC's "
+                         "modes) or 'peaks' (each step's own); default: as fjm run, PD-FLC at its own peaks "
+                         "and the other schemes at PD-FLC's modes")
     a = ap.parse_args(argv)
     try:
         run = read_bag(a.bag)
-        dt = float(np.median(np.diff(run.joints.stamp_ns))) * 1e-9 if len(run.joints) > 1 else 1e-3
+        dt = float(np.median(np.diff(run.joints.stamp_ns))) / 1e9 if len(run.joints) > 1 else 1e-3
         result = analyse(run, parse_modes(a.modes_at, dt))
         paths = write_figures(run, result, a.out) if a.out is not None else []
     except BagError as exc:

@@ -29,7 +29,8 @@ import numpy as np
 from fjm_control.core.graph import EXECUTABLES, SAMPLE_READERS, SCHEME_NODES, sample_readers
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import delay_margin
-from fjm_control.offline.steps import first_step_time
+from fjm_control.offline.evaluation import paper_metrics
+from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
 from fjm_control.tools.progress import bar
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
@@ -167,7 +168,7 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
     """Parameters ``fjm run`` sets on ``node`` over its parameter file."""
     sets: dict[str, str] = {}
     if node == "recorder":
-        sets |= {"output": str(spec.bag), "storage": spec.storage}
+        sets |= {"output": str(spec.bag), "storage": spec.storage, "control_duration": repr(float(spec.duration))}
     if spec.rate_hz is not None and node in ("plant_sim", *SAMPLE_READERS):
         sets["rate_hz"] = repr(float(spec.rate_hz))
     if node == "plant_sim":
@@ -383,15 +384,15 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     stamps, data = rec.arrays()
     if len(stamps) < 10:
         raise RuntimeError(f"recorded only {len(stamps)} samples; logs in {logdir}")
-    step = _step_time_ns(rec)
-    keep = stamps >= (step if step is not None else stamps[0])
-    keep &= stamps <= (stamps[keep][0] + int(round(duration * 1e9)))
+    start, end = response_window(rec.schedule, stamps, duration)
+    keep = (stamps >= start) & (stamps < end)
     t = (stamps[keep] - stamps[keep][0]) * 1e-9
     x = data[keep]
-    metrics = _metrics(scheme, t, x, 1.0 / rate)
+    metrics = paper_metrics(scheme, t, x[:, 0], x[:, 1], 1.0 / rate)
     result = {"schemes": {scheme: metrics},
               "run": {"mode": "lockstep" if lockstep else "realtime", "samples": int(keep.sum()),
-                      "recorded": int(len(stamps)), "wall_s": wall, "domain_id": int(env["ROS_DOMAIN_ID"]),
+                      "recorded": int(len(stamps)), "window_ns": [start, end], "wall_s": wall,
+                      "domain_id": int(env["ROS_DOMAIN_ID"]),
                       "logs": str(logdir)}}
     if lockstep:
         result["run"]["speed_x_realtime"] = duration / wall
@@ -432,11 +433,15 @@ def _step_time_ns(rec: Recording) -> int | None:
     return int(round(first_step_time(rec.schedule) * 1e9)) if rec.schedule is not None else None
 
 
-def _metrics(scheme: str, t: np.ndarray, x: np.ndarray, dt: float) -> dict:
-    from fjm_control.offline.evaluation import reference_modes, scheme_metrics
-
-    ref_freqs = reference_modes(dt) if scheme != "pd_flc" else None
-    return scheme_metrics(t, x[:, 0], x[:, 1], ref_freqs)
+def response_window(schedule, stamps: np.ndarray, duration: float) -> tuple[int, int]:
+    """The first step's window (ns, end exclusive) in the samples ``stamps``: to the next step or
+    to ``duration`` s after the step, where ``fjm run`` ends control (:mod:`fjm_control.offline.steps`)."""
+    steps = schedule_steps(schedule, stamps) if schedule is not None else []
+    start = steps[0].stamp_ns if steps else int(stamps[0])
+    end = control_end(start, duration)
+    if steps:
+        end = schedule_steps(schedule, stamps, end)[0].end_ns
+    return start, end
 
 
 def main(argv: list[str] | None = None) -> int:

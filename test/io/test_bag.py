@@ -10,12 +10,12 @@ import pytest
 import yaml
 
 from fjm_control.core.messages import schedule_data
-from fjm_control.io.bag import BagError, BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC, read_bag
+from fjm_control.io.bag import CONTROL_DURATION_KEY, BagError, BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC, read_bag
 from fjm_control.offline.closed_loop import simulate
-from fjm_control.offline.evaluation import scheme_metrics
+from fjm_control.offline.evaluation import paper_metrics, scheme_metrics
 from fjm_control.core.controllers import NC_FLC_LITERAL
 from fjm_control.core.reference import StepSchedule
-from fjm_control.tools.report import analyse, main as report_main, steps_of
+from fjm_control.tools.report import analyse, main as report_main
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
 
 T0_NS = 1_765_000_000_123_456_789
@@ -24,11 +24,16 @@ METRIC_KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_defle
 
 
 def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap",
-              schedule: StepSchedule | None = None, skip: set[int] = frozenset()) -> StepSchedule:
-    """An offline closed-loop run written as the graph would publish it; returns the schedule used."""
+              schedule: StepSchedule | None = None, skip: set[int] = frozenset(), commanded: int | None = None,
+              custom: dict[str, str] | None = None) -> StepSchedule:
+    """An offline closed-loop run written as the graph would publish it; returns the schedule used.
+    ``commanded``: commands only for the first this many samples (the rest: control ended);
+    ``custom``: the bag's custom_data."""
     n = len(run.t)
     sch = schedule if schedule is not None else StepSchedule((t0_ns * 1e-9,), (run.reference[0],))
     w = BagWriter(path, storage)
+    for k, v in (custom or {}).items():
+        w.set_custom(k, v)
     w.add_topic(REFERENCE, "std_msgs/msg/Float64MultiArray", [LATCHED_QOS_SPEC])
     for topic in (JOINT_STATES, CMD_PREFIX + "pd_flc", CMD_PREFIX + "nc_flc", VOLTAGE_CMD, REFERENCE_SHAPED):
         w.add_topic(topic, "sensor_msgs/msg/JointState", [LOOP_QOS_SPEC])
@@ -41,6 +46,8 @@ def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap"
         applied = run.u_applied[k - 1] if k else 0.0
         w.write(JOINT_STATES, ns + 50_000, w.joint_state(ns, ["hub", "deflection"], x[:2], x[2:], [applied, 0.0]))
         w.write(REFERENCE_SHAPED, ns + 90_000, w.joint_state(ns, ["hub"], [run.shaped_reference[k]], [], []))
+        if commanded is not None and k >= commanded:
+            continue
         w.write(CMD_PREFIX + "pd_flc", ns + 100_000, w.joint_state(ns, ["hub"], [], [], [run.u_pd[k]]))
         w.write(CMD_PREFIX + "nc_flc", ns + 110_000, w.joint_state(ns, ["hub"], [], [], [run.u_nc[k]]))
         w.write(VOLTAGE_CMD, ns + 200_000, w.joint_state(ns, ["hub"], [], [], [run.u_pd[k] + run.u_nc[k]]))
@@ -199,11 +206,29 @@ def test_a_bag_from_ros2_bag_record_reports_the_same_metrics(tmp_path, offline, 
     assert "/rosout" in r.topics and r.unusable == {}
     np.testing.assert_array_equal(r.joints.values[:, :4], offline.x)
     res = analyse(r)
-    want = scheme_metrics(offline.t, offline.theta, offline.alpha)
+    want = paper_metrics("pd_flc_flc", offline.t, offline.theta, offline.alpha, 1e-3)
     got = res["schemes"]["pd_flc_flc"]
     for k in METRIC_KEYS:
         assert got[k] == pytest.approx(want[k], rel=1e-12, abs=1e-12), k
     assert got["modes"] == want["modes"]
+
+
+def test_a_window_ends_where_control_ends(tmp_path, offline):
+    """The samples after the last command (the plant coasting at 0 V) are not the response: the
+    window ends one period after the last mixed command, or ``control_duration`` after the step."""
+    write_run(tmp_path / "tail", offline, commanded=2000)
+    r = read_bag(tmp_path / "tail")
+    assert r.control_duration is None
+    (s,) = r.steps()
+    assert s.end_ns == T0_NS + 2000 * 1_000_000 + 1
+    row = analyse(r)["steps"][0]
+    assert row["samples"] == 2001 and row["window_ns"] == [T0_NS, s.end_ns]
+    write_run(tmp_path / "told", offline, custom={CONTROL_DURATION_KEY: "1.5"})
+    r = read_bag(tmp_path / "told")
+    assert r.control_duration == 1.5
+    assert analyse(r)["steps"][0]["samples"] == 1501
+    write_run(tmp_path / "all", offline)
+    assert analyse(read_bag(tmp_path / "all"))["steps"][0]["samples"] == len(offline.t)
 
 
 def test_report_finds_every_step_and_measures_each_window(tmp_path):
@@ -223,7 +248,7 @@ def test_report_finds_every_step_and_measures_each_window(tmp_path):
             assert row[k] == pytest.approx(want[k], rel=1e-9), (row["step"], k)
         assert row["t_step_s"] == pytest.approx(a * 1e-3, abs=1e-9)
     assert res["steps"][1]["overshoot_pct"] > 0.0
-    assert len(steps_of(r)) == 3
+    assert len(r.steps()) == 3
 
 
 def test_report_writes_four_figures_and_json(tmp_path, offline, capsys):

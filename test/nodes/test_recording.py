@@ -162,6 +162,18 @@ def test_a_recorded_lockstep_run_reports_the_metrics_of_fjm_reproduce(lockstep_b
         assert a["magnitude_db"] == pytest.approx(b["magnitude_db"], rel=1e-9)
 
 
+def test_the_report_of_a_runs_bag_equals_the_runs_own_metrics(lockstep_bag):
+    """One window and one mode convention: ``fjm report`` on the bag of an ``fjm run`` prints the
+    run's own numbers, to the last digit, from the same samples."""
+    bag, result, _ = lockstep_bag
+    r = read_bag(bag)
+    assert r.control_duration == 5.0
+    rep = analyse(r)
+    assert rep["schemes"]["pd_flc_flc"] == result["schemes"]["pd_flc_flc"]
+    assert rep["steps"][0]["window_ns"] == result["run"]["window_ns"]
+    assert rep["steps"][0]["samples"] == result["run"]["samples"]
+
+
 def test_both_readers_decode_the_graph_bag_alike_and_as_the_graph_published(lockstep_bag):
     bag, _, npz = lockstep_bag
     r = read_bag(bag)
