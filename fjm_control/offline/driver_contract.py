@@ -44,7 +44,13 @@ VOLT_TOL = 1e-3
 class Contract:
     """What the driver is checked against: rate (Hz), clamp (V), watchdog (s), hub limit (rad),
     the probe voltage (V) and listening time (s); None = not declared, its clause n/a.
+    ``simulated``: the device is declared simulated, so a missing clamp or hub limit is allowed.
     ``source`` says where each came from (option, declared, default)."""
+
+    @property
+    def hardware_complete(self) -> bool:
+        """A clamp and a hub limit are declared, as docs/hardware.md section 4 requires on hardware."""
+        return self.voltage_limit is not None and self.hub_limit is not None
 
     rate_hz: float = 1000.0
     voltage_limit: float | None = None
@@ -54,6 +60,7 @@ class Contract:
     passive_s: float = 3.0
     move: bool = True
     hub: bool = True
+    simulated: bool = False
     source: dict = dataclasses.field(default_factory=dict)
 
     @property
@@ -570,6 +577,21 @@ def format_report(verdicts: Sequence[Verdict], c: Contract, node: str) -> str:
     for v in verdicts:
         lines.append(f"{v.status.upper():<5} {v.clause:<27} {v.detail}")
     n = {k: sum(1 for v in verdicts if v.status == k) for k in ("pass", "fail", "n/a")}
-    lines += ["", f"{n['pass']} pass, {n['fail']} fail, {n['n/a']} n/a: "
-              f"{'CONFORMS' if not n['fail'] else 'DOES NOT CONFORM'}"]
+    lines += ["", f"{n['pass']} pass, {n['fail']} fail, {n['n/a']} n/a: {verdict(verdicts, c).upper()}"]
+    if verdict(verdicts, c) == SIMULATED_ONLY:
+        missing = [name for name, v in (("clamp", c.voltage_limit), ("hub limit", c.hub_limit)) if v is None]
+        lines.append(f"(no {' and no '.join(missing)} declared: hardware needs both, docs/hardware.md section 4; "
+                     "--simulated accepts it for a simulated device)")
     return "\n".join(lines)
+
+
+SIMULATED_ONLY = "conforms (simulated device only)"
+"""The verdict of a driver that passes every clause but declares no clamp or no hub limit."""
+
+
+def verdict(verdicts: Sequence[Verdict], c: Contract) -> str:
+    """``does not conform`` (a clause failed), :data:`SIMULATED_ONLY` (no clamp or hub limit
+    declared, without ``c.simulated``) or ``conforms``."""
+    if any(v.status == "fail" for v in verdicts):
+        return "does not conform"
+    return "conforms" if c.hardware_complete or c.simulated else SIMULATED_ONLY

@@ -27,7 +27,7 @@ import time
 from typing import Any, Callable, Generator, Sequence
 
 from fjm_control.offline.driver_contract import (
-    Context, Contract, Refused, Sample, command_fields, evaluate, format_report, graph_verdict, program,
+    Context, Contract, Refused, Sample, command_fields, evaluate, format_report, graph_verdict, program, verdict,
 )
 
 
@@ -52,7 +52,7 @@ def contract_from(declared: dict[str, float], options: argparse.Namespace) -> Co
                     command_timeout=values.get("command_timeout", 0.003),
                     hub_limit=math.radians(hub) if hub > 0 else None, probe_volts=options.probe_volts,
                     passive_s=options.duration, move=not options.passive, hub=not options.no_hub,
-                    source=source)
+                    simulated=options.simulated, source=source)
 
 
 class CheckerNode:
@@ -259,7 +259,8 @@ def run(options: argparse.Namespace, log: Callable[[str], None] = print) -> tupl
         verdicts = evaluate(checker.samples, contract, graph, checker.ctx.reset_result)
         report = {"driver": node, "contract": {**dataclasses.asdict(contract)},
                   "verdicts": [dataclasses.asdict(v) for v in verdicts],
-                  "conforms": not any(v.status == "fail" for v in verdicts)}
+                  "verdict": verdict(verdicts, contract)}
+        report["conforms"] = report["verdict"] == "conforms"
         report["text"] = format_report(verdicts, contract, node)
         return (0 if report["conforms"] else 1), report
     finally:
@@ -273,7 +274,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         prog="fjm check-driver",
         description="Check the node publishing /fjm/joint_states against the driver contract "
                     "(docs/hardware.md). Moves the motor (small voltages, the clamp, the hub limit) "
-                    "unless --passive. Exit 0: conforms; 1: a clause fails; 2: could not run.")
+                    "unless --passive. Exit 0: conforms; 1: a clause fails, or no clamp or hub limit is "
+                    "declared (hardware needs both) without --simulated; 2: could not run.")
     ap.add_argument("--duration", type=float, default=3.0, metavar="S",
                     help="listen this long before moving anything (rate, jitter, stamps, values); default 3")
     ap.add_argument("--voltage-limit", dest="voltage_limit", type=float, metavar="V",
@@ -288,6 +290,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                     help="the small voltage of the sign, watchdog and hub-limit phases; default 1")
     ap.add_argument("--passive", action="store_true", help="only listen: do not command the motor")
     ap.add_argument("--no-hub", action="store_true", help="do not drive the hub to its limit")
+    ap.add_argument("--simulated", action="store_true",
+                    help="the device is simulated: a driver without a clamp or hub limit may conform "
+                         "(without it, that verdict is 'conforms (simulated device only)', exit 1)")
     ap.add_argument("--wait", type=float, default=20.0, metavar="S",
                     help="wait this long for the driver and for each sample; default 20")
     ap.add_argument("--json", action="store_true", help="print the report as JSON")

@@ -1,6 +1,7 @@
 """The driver contract's clauses (fjm_control.offline.driver_contract) against the driver core in
 a loop-back, without ROS: the core conforms, each broken driver fails exactly its clauses."""
 
+import dataclasses
 import importlib
 import math
 from types import SimpleNamespace
@@ -165,3 +166,16 @@ def test_rate_and_jitter_clauses_on_synthetic_stamps():
     assert jit.figures["stamp_dev_us"]["p99"] == pytest.approx(400.0)
     assert st(grid[:9]) == ("fail", "fail")
 
+
+
+def test_without_a_clamp_or_hub_limit_a_passing_driver_conforms_only_as_a_simulated_device():
+    ok = [dc.Verdict("rate", "pass", "")]
+    hub = math.radians(90)
+    assert dc.verdict(ok, dc.Contract(voltage_limit=10.0, hub_limit=hub)) == "conforms"
+    for c in (dc.Contract(voltage_limit=None, hub_limit=hub), dc.Contract(voltage_limit=10.0, hub_limit=None)):
+        assert dc.verdict(ok, c) == dc.SIMULATED_ONLY
+        assert "CONFORMS (SIMULATED DEVICE ONLY)" in dc.format_report(ok, c, "/x")
+        assert "hardware needs both" in dc.format_report(ok, c, "/x")
+        assert dc.verdict(ok, dataclasses.replace(c, simulated=True)) == "conforms"
+    failed = ok + [dc.Verdict("clamp", "fail", "")]
+    assert dc.verdict(failed, dc.Contract(voltage_limit=None, hub_limit=None, simulated=True)) == "does not conform"

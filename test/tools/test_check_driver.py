@@ -78,10 +78,11 @@ def test_plant_sim_conforms(profile, domain, tmp_path):
     p = start(env, tmp_path, [str(BIN / "plant_sim"), "--ros-args", "-p", f"profile:={profile}", *LOADED_TIMEOUT],
               "plant_sim")
     try:
-        code, report = check([])
+        code, report = check(["--simulated"] if profile == "paper" else [])
     finally:
         _, log = stop(p, tmp_path, "plant_sim")
     assert "error" not in report, report
+    assert report["verdict"] == ("conforms" if not judged(report)[1] else "does not conform"), report["text"]
     st = {v["clause"]: v["status"] for v in report["verdicts"]}
     fails, timing = judged(report)
     assert fails == set() and code == (1 if timing else 0), report["text"] + log
