@@ -50,6 +50,8 @@ class _Input:
     last_seen: float | None = None
     last_stamp: float | None = None
     missed: int = 0
+    on_time: int = 0
+    held: int = 0
 
 
 class Mixer:
@@ -73,6 +75,12 @@ class Mixer:
         self._t0: float | None = None
         self._pending: dict[float, dict[str, float]] = {}
         self._last_out: float | None = None
+
+    def counts(self) -> dict[str, dict[str, int]]:
+        """Per input, over the outputs so far: ``on_time`` (its answer to that very sample was
+        summed), ``held`` (policy ``primary``: its answer to an earlier sample was summed, so its
+        loop ran at least a sample behind), ``missed`` (nothing of it was summed)."""
+        return {n: {"on_time": i.on_time, "held": i.held, "missed": i.missed} for n, i in self.inputs.items()}
 
     def live(self, now: float) -> list[str]:
         """Inputs waited for at ``now`` (s): heard within ``timeout``, or not heard yet but
@@ -123,8 +131,10 @@ class Mixer:
         for n, inp in self.inputs.items():
             if n in got:
                 parts.append(got[n])
+                inp.on_time += 1
             elif n in self._latest and inp.last_seen is not None and now - inp.last_seen <= self.timeout:
                 parts.append(self._latest[n])
+                inp.held += 1
             else:
                 inp.missed += 1
                 continue
@@ -145,6 +155,8 @@ class Mixer:
             for n, inp in self.inputs.items():
                 if n not in got:
                     inp.missed += 1
+                else:
+                    inp.on_time += 1
             total = math.fsum(got.values())
             ready.append((st, self.clamp(total), tuple(n for n in self.inputs if n in got)))
             self._last_out = st

@@ -14,6 +14,7 @@ than the same input's previous command.
 
 from __future__ import annotations
 
+import json
 import re
 import time
 
@@ -40,6 +41,9 @@ class MixerNode(Node):
         self.mixer = Mixer(inputs, c)
         self.bad = BadInputCounter(self)
         self.published = 0
+        self.stats_file = str(self.declare_parameter(
+            "stats_file", "", ParameterDescriptor(description="write the input counts there as JSON on exit",
+                                                  read_only=True)).value)
         self.pub = self.create_publisher(JointState, VOLTAGE_CMD, PUBLISH_QOS)
         for name in inputs:
             self.create_subscription(JointState, CMD_PREFIX + name,
@@ -63,9 +67,13 @@ class MixerNode(Node):
         self.publish(ready)
 
     def on_exit(self) -> None:
-        missed = {n: i.missed for n, i in self.mixer.inputs.items()}
+        counts = self.mixer.counts()
+        missed = {n: c["missed"] for n, c in counts.items()}
         self.get_logger().info(f"mixer stopping: {self.published} commands, samples missing an input "
                                f"{missed}, bad input totals {self.bad.report()}")
+        if self.stats_file:
+            with open(self.stats_file, "w") as f:
+                json.dump({"commands": self.published, "inputs": counts}, f)
 
     def publish(self, ready: list) -> None:
         for ns, volts, _used in ready:

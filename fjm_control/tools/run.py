@@ -176,6 +176,8 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
         sets["stats_file"] = str(logdir / "plant_stats.json")
         rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
         sets["latency_warning"] = repr(delay_margin(spec.scheme, 1.0 / rate).ms / 2e3)
+    if node == "mixer":
+        sets["stats_file"] = str(logdir / "mixer_stats.json")
     if spec.lockstep:
         if node == "plant_sim":
             sets |= {"lockstep": "true", "duration": repr(float(spec.duration))}
@@ -401,6 +403,9 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     stats = logdir / "plant_stats.json"
     if stats.exists():
         result["run"]["plant"] = json.loads(stats.read_text())
+    mixer_stats = logdir / "mixer_stats.json"
+    if mixer_stats.exists():
+        result["run"]["mixer"] = json.loads(mixer_stats.read_text())
     if bag is not None:
         result["run"]["bag"] = bag_summary(bag, result["run"].get("plant", {}).get("samples"))
     if out is not None:

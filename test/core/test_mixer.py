@@ -115,3 +115,22 @@ def test_pending_samples_stay_bounded_when_the_primary_is_silent():
 def test_default_configuration_is_the_nodes():
     m = Mixer(["a"])
     assert (m.timeout, m.limit, m.policy) == (0.005, 1000.0, "primary")
+
+
+def test_primary_counts_each_auxiliary_answer_on_time_held_or_missed():
+    m = Mixer(["pd", "nc"], MixerConfig(policy="primary", input_timeout=0.005))
+    assert m.offer("pd", 1.0, 1.0, now=0.0) == [(1.0, 1.0, ("pd",))]
+    m.offer("nc", 1.0, 0.5, now=0.0005)
+    assert m.offer("pd", 2.0, 1.0, now=0.001) == [(2.0, 1.5, ("pd", "nc"))]
+    m.offer("nc", 3.0, 0.25, now=0.0015)
+    assert m.offer("pd", 3.0, 1.0, now=0.002) == [(3.0, 1.25, ("pd", "nc"))]
+    assert m.offer("pd", 4.0, 1.0, now=0.01) == [(4.0, 1.0, ("pd",))]
+    assert m.counts() == {"pd": {"on_time": 4, "held": 0, "missed": 0},
+                          "nc": {"on_time": 1, "held": 1, "missed": 2}}
+
+
+def test_aligned_counts_every_summed_input_on_time():
+    m = Mixer(["pd", "nc"], MixerConfig(policy="all"))
+    m.offer("pd", 1.0, 1.0, now=0.0)
+    assert m.offer("nc", 1.0, 0.5, now=0.0) == [(1.0, 1.5, ("pd", "nc"))]
+    assert m.counts()["nc"] == {"on_time": 1, "held": 0, "missed": 0}
