@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import threading
+from typing import Any
 from collections import deque
 
 import numpy as np
+
+from fjm_control.core.params import spec
 
 STATS_WINDOW = 600_000
 """Latency and jitter are reported over the last this many samples (10 min at 1 kHz), so a
@@ -16,6 +19,14 @@ LATENCY_WARNING = 0.0025
 """s: half the smallest delay margin of the paper's schemes at 1 kHz (5 ms, PD-FLC-FLC;
 :mod:`fjm_control.offline.delay_margin`), the default threshold of the latency warning of
 ``plant_sim`` and ``fjm_driver``; ``fjm run`` sets half its own scheme's margin."""
+
+
+def latency_warning_spec() -> Any:
+    """The ``latency_warning`` parameter (s) of ``plant_sim`` and ``fjm_driver``."""
+    return spec(LATENCY_WARNING, 0.0, 10.0, unit="s", read_only=True,
+                doc="warn (throttled) when a command arrives later than this after its sample; "
+                    "0 = never. Default: half the smallest delay margin of the paper's schemes at "
+                    "1 kHz (fjm reproduce)")
 
 
 class SentSamples:

@@ -40,7 +40,7 @@ from fjm_control.core.params import check, spec
 
 from fjm_plant_sim.device import Device, DeviceError, State, device_classes, device_names
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import LATENCY_WARNING, SentSamples
+from fjm_plant_sim.stats import SentSamples, latency_warning_spec
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
@@ -62,10 +62,7 @@ class DriverConfig:
                                     "0 = off (simulated devices only)")
     autostart: bool = spec(True, choices=(False, True), read_only=True,
                            doc="configure and activate at start-up")
-    latency_warning: float = spec(LATENCY_WARNING, 0.0, 10.0, unit="s", read_only=True,
-                                  doc="warn (throttled) when a command arrives later than this after "
-                                      "its sample; 0 = never. Default: half the smallest delay margin "
-                                      "of the paper's schemes at 1 kHz (fjm reproduce)")
+    latency_warning: float = latency_warning_spec()
 
     def __post_init__(self) -> None:
         check(self)

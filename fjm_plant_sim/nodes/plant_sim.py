@@ -49,7 +49,7 @@ from fjm_plant_sim.clock import SampleClock
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig, State
 from fjm_plant_sim.model import PROFILES, profile
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import LATENCY_WARNING, LoopStats
+from fjm_plant_sim.stats import LoopStats, latency_warning_spec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,10 +81,7 @@ class PlantSimConfig:
                                          "source) are matched")
     hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
                                 doc="|hub angle| beyond this latches 0 V until /fjm/reset; 0 = off")
-    latency_warning: float = spec(LATENCY_WARNING, 0.0, 10.0, unit="s", read_only=True,
-                                  doc="warn (throttled) when a command arrives later than this after "
-                                      "its sample; 0 = never. Default: half the smallest delay margin "
-                                      "of the paper's schemes at 1 kHz (fjm reproduce)")
+    latency_warning: float = latency_warning_spec()
 
     def __post_init__(self) -> None:
         check(self)
