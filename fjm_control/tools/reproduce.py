@@ -121,29 +121,21 @@ def write_figures(runs: dict[str, Run], out: pathlib.Path, metrics: dict | None 
 
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    fig = Figure(figsize=(7, 4))
-    ax = fig.add_subplot()
     first = next(iter(runs.values()))
-    ax.plot(first.t, [math.degrees(v) for v in first.reference], "k:", label="reference")
-    for s, r in runs.items():
-        ax.plot(r.t, [math.degrees(v) for v in r.theta], label=LABELS[s])
-    ax.set(xlabel="time (s)", ylabel="tip angle θ (deg)", title="Tip angular position (cf. Fig. 7)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    paths.append(out / "tip_angle.png")
-    fig.savefig(paths[-1], dpi=120)
-
-    fig = Figure(figsize=(7, 4))
-    ax = fig.add_subplot()
-    for s, r in runs.items():
-        ax.plot(r.t, [math.degrees(v) for v in r.alpha], label=LABELS[s])
-    ax.set(xlabel="time (s)", ylabel="deflection α (deg)", title="Deflection angle (cf. Fig. 8)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    paths.append(out / "deflection.png")
-    fig.savefig(paths[-1], dpi=120)
+    for name, field, ylabel, title in (("tip_angle", "theta", "tip angle θ (deg)", "Tip angular position (cf. Fig. 7)"),
+                                       ("deflection", "alpha", "deflection α (deg)", "Deflection angle (cf. Fig. 8)")):
+        fig = Figure(figsize=(7, 4))
+        ax = fig.add_subplot()
+        if field == "theta":
+            ax.plot(first.t, [math.degrees(v) for v in first.reference], "k:", label="reference")
+        for s, r in runs.items():
+            ax.plot(r.t, [math.degrees(v) for v in getattr(r, field)], label=LABELS[s])
+        ax.set(xlabel="time (s)", ylabel=ylabel, title=title)
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        paths.append(out / f"{name}.png")
+        fig.savefig(paths[-1], dpi=120)
 
     fig = Figure(figsize=(7, 4))
     ax = fig.add_subplot()
