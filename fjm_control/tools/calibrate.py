@@ -48,7 +48,6 @@ import argparse
 import dataclasses
 import json
 import math
-import sys
 import time
 from typing import Callable
 
@@ -268,13 +267,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     de_iters, popsize, refine = (2, 3, 10) if a.quick else (a.de_iters, a.popsize, a.refine_iters)
-    log = (lambda s: print(s, file=sys.stderr)) if a.json else print
+    log = (lambda s: None) if a.json else print
     t0 = time.perf_counter()
     freqs = np.linspace(2.5, 5.0, 6 if a.quick else 51)
     zetas = np.linspace(0.0, 0.3, 4 if a.quick else 31)
     runs = len(freqs) * len(zetas) + len(FAMILIES) * (de_iters + 1) * popsize * len(NC_BOUNDS) + refine
     with bar(runs, "fjm calibrate", enabled=not a.json, unit="run") as progress:
-        log = progress.write if not a.json else log
+        log = log if a.json else progress.write
         shp, shp_m, shp_s, _ = search_shaper(freqs, zetas, log=log, step=progress.update)
         mode1_max = shp_m["modes"][0]["magnitude_db"] - MODE1_MARGIN_DB  # targets_met uses the IS level itself
         nc, nc_m, nc_info = search_nc(a.seed, mode1_max, objective=a.objective, de_iters=de_iters,

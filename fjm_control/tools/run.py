@@ -475,7 +475,7 @@ def main(argv: list[str] | None = None) -> int:
                          "default: the environment's (FASTDDS_BUILTIN_TRANSPORTS)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
-    log = (lambda s: print(s, file=sys.stderr)) if a.json else print
+    log = (lambda s: None) if a.json else print
     try:
         spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
