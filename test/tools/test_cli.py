@@ -28,3 +28,15 @@ def test_calibrate_summary_names_both_results_without_json():
     assert "PD-FLC-IS: rise 0.448 s" in text and "PD-FLC-FLC: rise 0.283 s" in text
     assert "alpha_range 0.2" in text and "rate difference" in text
     assert not text.lstrip().startswith("{")
+
+
+def test_calibrate_with_json_prints_the_result_alone():
+    import json
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "calibrate", "--quick", "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and p.stderr == "", p.stderr
+    out = json.loads(p.stdout)
+    assert out["shaper"]["name"] == "zvdd" and "nc_flc" in out
