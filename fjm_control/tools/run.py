@@ -36,6 +36,10 @@ IDLE_READER = "fjm_control.nodes.idle_reader"
 PLANTS = ("plant_sim", "external")
 RECORDER_DRAIN_S = 0.5
 """After the other nodes have stopped, the recorder gets this long to take in what is in flight."""
+LOCKSTEP_TIMEOUT_S = 60.0
+"""plant_sim ``lockstep_timeout`` in a lock-step run: its 0 V on a late command would part the run
+from the offline loop, and a loaded machine can delay a command by more than the default 1 s (a
+node that dies ends the run anyway)."""
 REALTIME_LEAD_S = 4.0
 """Real-time runs step this long after the first sample. Fast DDS announces a participant in a
 burst at start-up and then every 3 s, so a pair of nodes that missed each other's burst (a busy
@@ -173,7 +177,8 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
         sets["stats_file"] = str(logdir / "plant_stats.json")
     if spec.lockstep:
         if node == "plant_sim":
-            sets |= {"lockstep": "true", "duration": repr(float(spec.duration))}
+            sets |= {"lockstep": "true", "duration": repr(float(spec.duration)),
+                     "lockstep_timeout": repr(LOCKSTEP_TIMEOUT_S)}
         else:
             sets["use_sim_time"] = "true"
         if node == "mixer":

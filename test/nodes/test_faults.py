@@ -25,6 +25,7 @@ import os
 import pathlib
 import signal
 import subprocess
+import sys
 import time
 
 import psutil
@@ -387,12 +388,19 @@ def shm_owned(pid: int) -> set[str]:
     return owned
 
 
+DRIVEN_PROBE = pathlib.Path(__file__).parents[1] / "driven_probe.py"
+DRIVEN = 300
+"""Samples with a voltage applied that the plant must report before the SIGINT."""
+
+
 def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
-    """SIGINT to ``fjm run`` a second into a 20 degree step: exit 130, no node left, the plant's last
-    samples at 0 V (from the run's own bag, whose recorder stops last), and no segment a node
-    created left in /dev/shm. No probe takes part: Fast DDS keeps the port segments a process has
-    talked to until that process exits, which would be the test's own. The hub latch is widened
-    so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide a wrong order).
+    """SIGINT to ``fjm run`` once the plant has reported :data:`DRIVEN` samples with a voltage
+    applied after a 20 degree step (a probe process sees them; it runs on UDP and exits first):
+    exit 130, no node left, the bag holds those samples and ends at 0 V (its recorder stops
+    last), and no segment a node created left in /dev/shm. No probe runs in the test process:
+    Fast DDS keeps the port segments a process has talked to until that process exits. The hub
+    latch is widened so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide
+    a wrong order).
     The run names shared memory (``--transport shm``), the transport that leaves segments."""
     import re
 
@@ -418,8 +426,10 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
             found = re.findall(r"after ([0-9.]+) s", ref_log.read_text()) if ref_log.exists() else []
             step = float(found[0]) if found else None
         assert step is not None, (tmp_path / "fjm_run.log").read_text()
-        while time.time() < step + 1.0 and run.poll() is None:
-            time.sleep(0.1)
+        probe = subprocess.run([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), "120"], env=env,
+                               capture_output=True, text=True, timeout=180)
+        assert probe.returncode == 0, probe.stdout + probe.stderr
+        assert run.poll() is None, (tmp_path / "fjm_run.log").read_text()
         nodes = psutil.Process(run.pid).children(recursive=True)
         assert len(nodes) >= 6, nodes
         held = shm_owned(run.pid).union(*(shm_owned(p.pid) for p in nodes))
@@ -436,7 +446,8 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     stray = [p.pid for p in nodes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     assert stray == [], stray
     joints = read_bag(bag).joints
-    assert (joints.values[:, 4] != 0.0).any(), "the run never drove the plant"
+    driven = int((joints.values[:, 4] != 0.0).sum())
+    assert driven >= DRIVEN, f"the bag holds {driven} samples with a voltage applied; the probe saw {DRIVEN}"
     assert json.loads((out / "logs" / "plant_stats.json").read_text()).get("hub_trips", 0) == 0
     last = joints.values[-5:, 4].tolist()
     assert last[-1] == 0.0, f"the plant stopped with {last[-1]} V applied (last efforts {last})"

@@ -4,7 +4,7 @@ import pathlib
 
 import pytest
 
-from fjm_control.tools.run import RunSpec, composed_args, config_file, main, node_args
+from fjm_control.tools.run import LOCKSTEP_TIMEOUT_S, RunSpec, composed_args, config_file, main, node_args
 
 
 def test_the_spec_resolves_the_schemes_parameter_file():
@@ -45,3 +45,11 @@ def test_the_recorder_reads_no_extra_parameter_files_and_composed_plants_wait_fo
     assert str(extra) not in node_args("recorder", spec, tmp_path)
     assert "wait_for_subscribers:=4" in node_args("plant_sim", spec, tmp_path)
     assert "plant_sim:wait_for_subscribers:=3" in composed_args(spec, tmp_path)
+
+
+def test_a_lockstep_run_waits_for_late_commands_instead_of_applying_0v(tmp_path):
+    """A loaded machine's late command must not become plant_sim's 0 V (the run would part from
+    the offline loop); real-time runs keep the plant's default."""
+    lock = node_args("plant_sim", RunSpec("pd_flc", 1.0, True), tmp_path)
+    assert f"lockstep_timeout:={LOCKSTEP_TIMEOUT_S!r}" in lock and LOCKSTEP_TIMEOUT_S >= 30.0
+    assert not any("lockstep_timeout" in a for a in node_args("plant_sim", RunSpec("pd_flc", 1.0), tmp_path))

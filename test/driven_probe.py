@@ -1,0 +1,42 @@
+"""Exit 0 once the plant has reported N samples with a voltage applied (``effort[0] != 0``),
+1 after TIMEOUT s of wall time without; run as a process on the environment's domain:
+``python driven_probe.py N TIMEOUT``. UDP only, so it opens no shared-memory segment."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+
+
+def main(n: int, timeout: float) -> int:
+    import rclpy
+    from sensor_msgs.msg import JointState
+
+    from fjm_control.core.topics import JOINT_STATES
+    from fjm_control.ros.qos import LOOP_QOS
+
+    rclpy.init()
+    node = rclpy.create_node("driven_probe")
+    seen = [0]
+
+    def on_sample(msg: JointState) -> None:
+        if msg.effort and msg.effort[0] != 0.0:
+            seen[0] += 1
+
+    node.create_subscription(JointState, JOINT_STATES, on_sample, LOOP_QOS)
+    end = time.monotonic() + timeout
+    try:
+        while seen[0] < n and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+    print(f"driven_probe: {seen[0]} samples with a voltage applied")
+    return 0 if seen[0] >= n else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(int(sys.argv[1]), float(sys.argv[2])))
