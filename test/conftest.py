@@ -1,5 +1,6 @@
 """Fixtures shared by the tests (process-level domains, the identification tests' model modes and
-estimates); the ``ros`` marker on every test that starts ROS or imports rclpy."""
+estimates); the ``ros`` marker on every test that starts ROS processes or rclpy nodes; /dev/shm
+left as found."""
 
 from __future__ import annotations
 
@@ -12,27 +13,65 @@ from fjm_control.offline.model_mode import ModelMode, model_mode
 from identify_cases import recorded
 from rosgraph import clean_shm, env_for, new_domain, shm_entries
 
-ROS_FILES = {"test_bag.py", "test_composed.py", "test_driver.py", "test_faults.py",
-             "test_launching.py", "test_recording.py", "test_ros_graph.py", "test_identify_bags.py"}
-"""Test modules whose tests start ROS processes or rclpy nodes (``-m "not ros"``: the fast core)."""
+ROS_DIRS = ("ros", "nodes")
+"""Layers whose every test starts ROS processes or rclpy nodes. Elsewhere a module that does says
+so with ``pytestmark = pytest.mark.ros``; a test of a module that imports rclpy or a process
+helper of ``rosgraph`` at its top without that mark fails."""
+PROCESS_HELPERS = {"BIN", "Probe", "env_for", "new_domain", "processes", "stop_processes"}
+TEST = pathlib.Path(__file__).resolve().parent
 
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "ros: starts ROS processes or rclpy nodes (deselect: -m 'not ros')")
 
 
+def _ros_module(path: pathlib.Path) -> bool:
+    rel = path.resolve().relative_to(TEST)
+    return len(rel.parts) > 1 and rel.parts[0] in ROS_DIRS
+
+
+def _imports_ros(path: pathlib.Path) -> bool:
+    import ast
+
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "rclpy" for a in node.names):
+            return True
+        if isinstance(node, ast.ImportFrom) and (
+                (node.module or "").split(".")[0] == "rclpy"
+                or node.module == "rosgraph" and PROCESS_HELPERS & {a.name for a in node.names}):
+            return True
+    return False
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
-        if pathlib.Path(str(item.fspath)).name in ROS_FILES or "domain" in getattr(item, "fixturenames", ()):
+        if _ros_module(pathlib.Path(str(item.fspath))) or "domain" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.ros)
 
 
-@pytest.fixture(scope="session", autouse=True)
-def dds_shared_memory_left_as_found():
-    """At the end of the session, remove the Fast DDS files in /dev/shm that its processes left."""
-    before = shm_entries()
-    yield
-    clean_shm(before)
+def pytest_runtest_setup(item):
+    path = pathlib.Path(str(item.fspath))
+    if item.get_closest_marker("ros") is None and _imports_ros(path):
+        pytest.fail(f"{path.name} imports rclpy or rosgraph's process helpers: mark it "
+                    "(pytestmark = pytest.mark.ros) or move it to test/ros or test/nodes", pytrace=False)
+
+
+def _controller(config) -> bool:
+    """This process runs the session (not an xdist worker, which runs a share of it)."""
+    return not hasattr(config, "workerinput")
+
+
+def pytest_sessionstart(session):
+    if _controller(session.config):
+        session.config._fjm_shm_before = shm_entries()
+
+
+def pytest_sessionfinish(session):
+    """After the whole run (every worker done), remove the Fast DDS files in /dev/shm that its
+    processes left and no live process uses."""
+    before = getattr(session.config, "_fjm_shm_before", None)
+    if before is not None:
+        clean_shm(before)
 
 
 @pytest.fixture

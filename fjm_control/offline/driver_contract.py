@@ -158,14 +158,13 @@ def program(c: Contract, ctx: Context) -> Generator[Step | None, Sample, None]:
     kinds = iter(BAD_COMMANDS * 10_000)
     s = yield from _hold(ctx, s, "bad commands", 0.2, lambda _: next(kinds))
     s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
-    settle = c.settle_ns * 1e-9
     if c.voltage_limit is not None:
         C = c.clamp_probe
-        s = yield from _hold(ctx, s, "clamp +", settle + 0.06, C)
-        s = yield from _hold(ctx, s, "clamp -", settle + 0.12, -C)
-        s = yield from _hold(ctx, s, "clamp +", settle + 0.06, C)
+        s = yield from _hold(ctx, s, "clamp +", 0.06, C)
+        s = yield from _hold(ctx, s, "clamp -", 0.12, -C)
+        s = yield from _hold(ctx, s, "clamp +", 0.06, C)
         s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
-    s = yield from _hold(ctx, s, "watchdog drive", settle + 0.1, V)
+    s = yield from _hold(ctx, s, "watchdog drive", 0.1, V)
     s = yield from _hold(ctx, s, "watchdog silent", max(0.3, 20.0 * c.command_timeout), None)
     s = yield from _hold(ctx, s, "watchdog return", 0.1, -V)
     s = yield from _hold(ctx, s, "zero", 0.1, 0.0)

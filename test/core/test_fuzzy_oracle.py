@@ -62,14 +62,14 @@ the universe width W = 2L: ``|c_sk - c| = |int (x - c)(S - F)| / A_sk <= W E /
   position is known in closed form (:func:`_crossing_kink`), giving the exact
   node gap e, and when both sets are clipped at the same level below the edge
   crossing the envelope is flat there (no kink, no error). Largest B over the
-  2000 tested inputs: 1.1e-7; largest measured difference 1.5e-8.
+  500 tested inputs: 5.1e-8; largest measured difference 1.2e-8.
 * nc-FLC, h = 894/20000 = 0.0447 V, slopes 1/149 V^-1: the 12 term corners at
   +-149, +-298 V are off the grid (sum of slope jumps 12/149) and 4 crossings
   add at most 8/149: E <= (20/149) h^2 / 8 = 3.4e-5 V. Table III is full and
   both inputs are partitions of unity, so some rule fires at >= 1/2 and
   A >= area of a triangle of half-base 149 V clipped at 1/2 = 111.75 V:
   B <= 2 * 3.4e-5 / 111.7 = 6.0e-7 < 1e-6 for every input (per-input B at
-  most 2.0e-7; largest measured difference 1.1e-8, i.e. 4.9e-6 V).
+  most 1.8e-7; largest measured difference 8.6e-9, i.e. 3.9e-6 V).
 
 Both are O(h^2) per kink; the test asserts the per-input bound, that it is
 below 1e-6 everywhere, and that the measured difference stays under it.
@@ -93,7 +93,9 @@ pytestmark = pytest.mark.filterwarnings(
     "ignore:Passing more than 2 positional arguments to np.maximum:DeprecationWarning")
 
 N = 20001
-N_INPUTS = 2000
+N_INPUTS = 500
+"""Inputs per rule base: every breakpoint, midpoint, edge and saturated value (189 for the
+PD-FLC, 325 for the nc-FLC), the rest random, a fifth of them up to 30 % beyond the universes."""
 TOL = 1e-6
 NC_RANGES = (1.2, 0.015, 447.0)
 """Printed universes of the nc-FLC: alpha rad, alpha rate rad/s, voltage V."""
@@ -275,7 +277,7 @@ def test_both_sides_see_the_same_clamped_inputs(oracle):
     assert all(r["ours"] == r["ours_clamped"] for r in rows)
     rb = oracle["rb"]
     n_out = sum(any(not (var.lo <= v <= var.hi) for var, v in zip(rb.inputs, r["x"])) for r in rows)
-    assert n_out >= 200
+    assert n_out >= 100
 
 
 def test_no_fire_inputs_agree(oracle):

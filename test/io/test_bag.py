@@ -10,44 +10,16 @@ import pytest
 import yaml
 
 from fjm_control.core.messages import schedule_data
-from fjm_control.io.bag import BagError, BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC, read_bag
+from fjm_control.io.bag import BagError, BagWriter, read_bag
 from fjm_control.offline.closed_loop import simulate
 from fjm_control.offline.evaluation import scheme_metrics
 from fjm_control.core.controllers import NC_FLC_LITERAL
 from fjm_control.core.reference import StepSchedule
 from fjm_control.tools.report import analyse, main as report_main, steps_of
-from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, VOLTAGE_CMD
+from bags import T0_NS, write_run
 
-T0_NS = 1_765_000_000_123_456_789
-"""An epoch-like start stamp, so float seconds in the schedule carry real-time magnitudes."""
 METRIC_KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_deflection_deg")
-
-
-def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap",
-              schedule: StepSchedule | None = None, skip: set[int] = frozenset()) -> StepSchedule:
-    """An offline closed-loop run written as the graph would publish it; returns the schedule used."""
-    n = len(run.t)
-    sch = schedule if schedule is not None else StepSchedule((t0_ns * 1e-9,), (run.reference[0],))
-    w = BagWriter(path, storage)
-    w.add_topic(REFERENCE, "std_msgs/msg/Float64MultiArray", [LATCHED_QOS_SPEC])
-    for topic in (JOINT_STATES, CMD_PREFIX + "pd_flc", CMD_PREFIX + "nc_flc", VOLTAGE_CMD, REFERENCE_SHAPED):
-        w.add_topic(topic, "sensor_msgs/msg/JointState", [LOOP_QOS_SPEC])
-    w.write(REFERENCE, t0_ns - 1000, w.multi_array(schedule_data(sch), [("step", 1, 2), ("pair", 2, 2)]))
-    for k in range(n):
-        if k in skip:
-            continue
-        ns = t0_ns + k * 1_000_000
-        x = run.x[k]
-        applied = run.u_applied[k - 1] if k else 0.0
-        w.write(JOINT_STATES, ns + 50_000, w.joint_state(ns, ["hub", "deflection"], x[:2], x[2:], [applied, 0.0]))
-        w.write(REFERENCE_SHAPED, ns + 90_000, w.joint_state(ns, ["hub"], [run.shaped_reference[k]], [], []))
-        w.write(CMD_PREFIX + "pd_flc", ns + 100_000, w.joint_state(ns, ["hub"], [], [], [run.u_pd[k]]))
-        w.write(CMD_PREFIX + "nc_flc", ns + 110_000, w.joint_state(ns, ["hub"], [], [], [run.u_nc[k]]))
-        w.write(VOLTAGE_CMD, ns + 200_000, w.joint_state(ns, ["hub"], [], [], [run.u_pd[k] + run.u_nc[k]]))
-        if k % 500 == 0:
-            w.flush()
-    w.close()
-    return sch
 
 
 @pytest.fixture(scope="module")

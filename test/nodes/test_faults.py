@@ -30,7 +30,7 @@ import time
 
 import psutil
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
+from rosgraph import BIN, Probe, env_for, new_domain, shm_in_use, stop_processes
 
 
 
@@ -193,18 +193,24 @@ def after_kill(stamps, kill_ns: int) -> list[int]:
     return sorted(s for s in stamps if s > kill_ns + 5_000_000)
 
 
-def time_to_zero(rec: Recorder, kill_ns: int, t_restart: float) -> dict[str, float]:
-    """The plant's samples up to the restart must end in a run at 0 V of at least
-    :data:`MIN_ZERO_S` (the source is dead), preceded by a run of one voltage that some command
-    carried (the last the plant applied; not necessarily the newest the probe saw, which a
-    starved plant may never have received in time). Returned, in stamp time: ``held_ms``, how
-    long that voltage was reported, ``from_stamp_ms`` from its command's stamp to the first
-    period at 0 V (the hold plus the command's latency), and ``zero_stamp``, the stamp of the
-    first sample at 0 V, to look up the plant's own wall-clock figures."""
-    before = rec.received("vcmd", 0.0, t_restart)
+def time_to_zero(rec: Recorder, kill_ns: int, victim: str) -> dict[str, float]:
+    """The plant's samples stamped before the first answer of the restarted ``victim`` (``pd`` or
+    ``vcmd``: the first of its commands answering a sample after the kill) must end in a run at
+    0 V of at least :data:`MIN_ZERO_S` (the source is dead), preceded by a run of one voltage that
+    some command carried (the last the plant applied; not necessarily the newest the probe saw,
+    which a starved plant may never have received in time). Judged by stamps only: no command
+    of the new instance can act on a sample stamped before its first answer, whenever the probe
+    received either. Returned, in stamp time: ``held_ms``, how long that voltage was reported,
+    ``from_stamp_ms`` from its command's stamp to the first period at 0 V (the hold plus the
+    command's latency), and ``zero_stamp``, the stamp of the first sample at 0 V, to look up the
+    plant's own wall-clock figures."""
+    answers = after_kill(rec.cmds[victim], kill_ns)
+    assert answers, f"the restarted {victim} never answered"
+    first_new = answers[0]
+    before = {s: v for s, v in rec.cmds["vcmd"].items() if s < first_new}
     late = after_kill(before, kill_ns)
     assert late == [], f"{len(late)} commands answered samples published after their source was killed"
-    js = [(s, e) for s, e, rx in rec.js if rx < t_restart]
+    js = sorted({s: e for s, e, _ in rec.js if s < first_new}.items())
     k = len(js)
     while k > 0 and js[k - 1][1] == 0.0:
         k -= 1
@@ -324,7 +330,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
             t_end = time.monotonic()
             f: dict = {"kept_control": round(share_nonzero(rec, t_kill + 0.05, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
-                f |= time_to_zero(rec, kill_ns, t_restart)
+                f |= time_to_zero(rec, kill_ns, "pd" if victim == "pd_flc" else "vcmd")
                 # Ticks are on the grid or late, one per grid point: the ticks that find the
                 # command younger than command_timeout span at most timeout + 1 tick, + 1 for a
                 # late tick just after the receipt.
@@ -397,7 +403,8 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     """SIGINT to ``fjm run`` once the plant has reported :data:`DRIVEN` samples with a voltage
     applied after a 20 degree step (a probe process sees them; it runs on UDP and exits first):
     exit 130, no node left, the bag holds those samples and ends at 0 V (its recorder stops
-    last), and no segment a node created left in /dev/shm. No probe runs in the test process:
+    last), and no segment a node created left in /dev/shm unused (one that a live process of a
+    concurrent test shares is not this run's leak). No probe runs in the test process:
     Fast DDS keeps the port segments a process has talked to until that process exits. The hub
     latch is widened so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide
     a wrong order).
@@ -451,7 +458,8 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     assert json.loads((out / "logs" / "plant_stats.json").read_text()).get("hub_trips", 0) == 0
     last = joints.values[-5:, 4].tolist()
     assert last[-1] == 0.0, f"the plant stopped with {last[-1]} V applied (last efforts {last})"
-    leaked = {p for p in held if os.path.exists(p) and os.path.basename(p) not in before}
+    in_use = shm_in_use()
+    leaked = {p for p in held if os.path.exists(p) and os.path.basename(p) not in before | in_use}
     assert leaked == set(), leaked
     print(f"\nfjm run SIGINT: {len(nodes)} nodes stopped, {len(held)} segments created and released, "
           f"last efforts {last}")

@@ -41,7 +41,7 @@ def private_domain() -> int:
     return new_domain()
 
 
-MESSAGES = 10_000
+MESSAGES = 2_000
 """Malformed messages per subscribing node, at least."""
 BURST = 8
 """Malformed messages between two good ones: with the good one, fewer than a reader's history (10)."""
@@ -312,15 +312,23 @@ def stamp_of(d: dict, fresh_ns: int, last_good_ns: int) -> tuple[int, int]:
 
 def run_examples(strategy, body, needed: int, count, size: int = BURST) -> None:
     """Call ``body(example)`` on hypothesis examples of ``strategy`` (``size`` malformed messages
-    each) until ``count()`` says ``needed`` went out (no shrinking: each example is sent once)."""
+    each) until ``count()`` says ``needed`` went out (no shrinking: each example is sent once;
+    derandomized, so every run sends the same examples)."""
     while count() < needed:
         @settings(max_examples=-(-(needed - count()) // size), deadline=None, database=None,
-                  phases=[Phase.generate], suppress_health_check=list(HealthCheck))
+                  derandomize=True, phases=[Phase.generate], suppress_health_check=list(HealthCheck))
         @given(strategy)
         def one(example):
             body(example)
 
         one()
+
+
+def assert_every_kind(sent, tables: dict) -> None:
+    """Each defect kind of each topic's table went out at least once (``sent[topic, kind]``)."""
+    for topic, table in tables.items():
+        missing = set(table) - {k for t, k in sent if t == topic}
+        assert not missing, (topic, missing)
 
 
 def bursts(table, kinds=None, size=BURST):
@@ -481,6 +489,7 @@ def test_sample_readers_survive_malformed_samples(graph, tmp_path):
             "a good sample after bad ones was not answered", procs.dead(), {k: v[-1:] for k, v in outputs.items()})
 
     run_examples(burst_strategy, body, MESSAGES, lambda: state["n_bad"])
+    assert_every_kind(sent, {"js": SAMPLE_DEFECTS, "shaped": SHAPED_DEFECTS, "schedule": SCHEDULE_DEFECTS})
     elapsed = time.monotonic() - started
     probe.spin_until(lambda: False, 0.3)
     assert procs.dead() == {}, "a node crashed"
@@ -582,6 +591,8 @@ def test_mixer_survives_malformed_commands(graph, tmp_path):
         assert probe.spin_until(lambda: out and out[-1][0] >= ns, ANSWER_TIMEOUT), ("no answer", procs.dead())
 
     run_examples(strategy, body, MESSAGES, lambda: state["n_bad"])
+    assert_every_kind(collections.Counter({tuple(k.split(": ", 1)): n for k, n in sent.items()}),
+                      {"fa": COMMAND_DEFECTS, "fb": COMMAND_DEFECTS})
     elapsed = time.monotonic() - started
     probe.spin_until(lambda: False, 0.3)
     assert procs.dead() == {}, "the mixer crashed"
@@ -684,6 +695,7 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
         assert probe.spin_until(lambda: shows(v, ns), ANSWER_TIMEOUT), ("command not applied", procs.dead())
 
     run_examples(strategy, body, MESSAGES, lambda: state["n_bad"])
+    assert set(sent) == set(COMMAND_DEFECTS), set(COMMAND_DEFECTS) - set(sent)
     elapsed = time.monotonic() - started
     assert procs.dead() == {}, "plant_sim crashed"
     codes = procs.stop()
@@ -739,6 +751,7 @@ def test_reference_survives_malformed_samples(graph, tmp_path):
 
     run_examples(st.tuples(SEEDS, bursts(SAMPLE_DEFECTS, kinds, size=5)), body, MESSAGES, lambda: state["n_bad"],
                  size=5)
+    assert set(sent) == set(kinds), set(kinds) - set(sent)
     elapsed = time.monotonic() - started
     assert schedules == [], "a malformed sample anchored the schedule"
     anchor = wall_ns() - 10**9

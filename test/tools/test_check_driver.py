@@ -12,6 +12,8 @@ from rosgraph import BIN, BROKEN, BROKEN_DRIVERS, Probe, env_for
 
 from fjm_control.tools import check_driver as cd
 
+pytestmark = pytest.mark.ros
+
 
 def test_contract_reads_options_over_declared_parameters():
     opts = cd.parse_args(["--voltage-limit", "0", "--duration", "1"])
@@ -37,9 +39,19 @@ def test_bad_options_are_refused(args, capsys):
 TIMING = {"rate", "jitter", "watchdog"}
 """Clauses that measure wall-clock time: on a shared machine a loaded run can fail them, so the
 process tests print their verdicts and the loopback tests above assert them on synthetic samples."""
-LOADED_TIMEOUT = ["-p", "command_timeout:=0.05"]
-"""The drivers' watchdog in the process tests: 50 ms, so that a command the checker sends late
-on a loaded machine is still applied (the clauses judged here are about values, not timing)."""
+LOADED_TIMEOUT_S = 0.02
+LOADED_TIMEOUT = ["-p", f"command_timeout:={LOADED_TIMEOUT_S!r}"]
+"""The drivers' watchdog in the process tests: 20 ms, so that a command the checker sends late
+on a loaded machine is still applied (the clauses judged here are about values, not timing),
+and short enough that the contract's settle time leaves samples in its shortest phases."""
+
+
+def test_the_loaded_watchdog_leaves_samples_in_the_shortest_phases():
+    """The clamp phases (60 ms) and the watchdog drive (100 ms) are judged after the settle time
+    (2 command_timeout + 5 ms); a 50 ms watchdog left them no samples, so every check failed."""
+    from fjm_control.offline.driver_contract import Contract
+
+    assert Contract(command_timeout=LOADED_TIMEOUT_S).settle_ns <= 0.06e9 - 10 * 1e6
 
 
 def judged(report):

@@ -12,6 +12,8 @@ from fjm_control.io.bag import read_bag
 
 from rosgraph import BIN, env_for, new_domain
 
+pytestmark = pytest.mark.ros
+
 DURATION = {"paper": "5", "srv02": "8"}
 """Seconds after the step: srv02's deflection decays so slowly that 5 s give too few cycles' drop."""
 RESIDUAL_FROM_S = 2.0
@@ -61,7 +63,7 @@ def test_identify_refuses_what_it_cannot_use(tmp_path):
     p = _fjm(env, "identify", str(tmp_path / "nothing"))
     assert p.returncode == 2 and "no bag at" in p.stderr
     (tmp_path / "x.yaml").write_text("keep me\n")
-    from test_bag import write_run
+    from bags import write_run
     from fjm_control.offline.closed_loop import simulate
 
     write_run(tmp_path / "short", simulate("pd_flc", duration=0.3))
