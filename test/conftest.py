@@ -43,10 +43,17 @@ def _imports_ros(path: pathlib.Path) -> bool:
     return False
 
 
+SLOW_FIRST = ("test_identify_bags.py", "test_check_driver.py", "test_ros_graph.py", "test_faults.py")
+"""The longest files (minutes of lock-step and process runs), collected first, so that the two
+workers each start on one and the short files fill in after: the order of files only."""
+
+
 def pytest_collection_modifyitems(config, items):
     for item in items:
         if _ros_module(pathlib.Path(str(item.fspath))) or "domain" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.ros)
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda it: rank.get(pathlib.Path(str(it.fspath)).name, len(rank)))
 
 
 def pytest_runtest_setup(item):

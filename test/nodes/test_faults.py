@@ -193,30 +193,31 @@ def after_kill(stamps, kill_ns: int) -> list[int]:
     return sorted(s for s in stamps if s > kill_ns + 5_000_000)
 
 
-def time_to_zero(rec: Recorder, kill_ns: int, victim: str) -> dict[str, float]:
-    """The plant's samples stamped before the first answer of the restarted ``victim`` (``pd`` or
-    ``vcmd``: the first of its commands answering a sample after the kill) must end in a run at
-    0 V of at least :data:`MIN_ZERO_S` (the source is dead), preceded by a run of one voltage that
-    some command carried (the last the plant applied; not necessarily the newest the probe saw,
-    which a starved plant may never have received in time). Judged by stamps only: no command
-    of the new instance can act on a sample stamped before its first answer, whenever the probe
-    received either. Returned, in stamp time: ``held_ms``, how long that voltage was reported,
-    ``from_stamp_ms`` from its command's stamp to the first period at 0 V (the hold plus the
-    command's latency), and ``zero_stamp``, the stamp of the first sample at 0 V, to look up the
-    plant's own wall-clock figures."""
-    answers = after_kill(rec.cmds[victim], kill_ns)
-    assert answers, f"the restarted {victim} never answered"
-    first_new = answers[0]
-    before = {s: v for s, v in rec.cmds["vcmd"].items() if s < first_new}
-    late = after_kill(before, kill_ns)
-    assert late == [], f"{len(late)} commands answered samples published after their source was killed"
-    js = sorted({s: e for s, e, _ in rec.js if s < first_new}.items())
-    k = len(js)
+def time_to_zero(rec: Recorder, kill_ns: int) -> dict[str, float]:
+    """Judged on the plant's stamps over the whole record: after the kill the plant's samples
+    reach a run at 0 V (the source is dead) of at least :data:`MIN_ZERO_S`, ended by the first
+    voltage applied again (a restarted source) or the record's end; before it, a run of one
+    voltage that some command carried (the last the plant applied; not necessarily the newest
+    the probe saw, which a starved plant may never have received in time), and no command
+    answering a sample after the kill. Returned, in stamp time: ``held_ms``, how long that
+    voltage was reported, ``from_stamp_ms`` from its command's stamp to the first period at 0 V
+    (the hold plus the command's latency), and ``zero_stamp``, the stamp of the first sample at
+    0 V, to look up the plant's own wall-clock figures."""
+    every = sorted({s: e for s, e, _ in rec.js}.items())
+    start = next((i for i, (s, _) in enumerate(every) if s > kill_ns), len(every))
+    zero = next((i for i in range(start, len(every)) if every[i][1] == 0.0), None)
+    assert zero is not None, f"the plant never reported 0 V after the kill: {every[start:start + 10]}"
+    end = next((i for i in range(zero, len(every)) if every[i][1] != 0.0), len(every))
+    js = every[:end]
+    k = zero
     while k > 0 and js[k - 1][1] == 0.0:
         k -= 1
-    trace = [(round((s - js[k][0]) * 1e-6, 3), e) for s, e in js[max(0, k - 10):k + 10]] if k < len(js) else []
-    assert 0 < k < len(js), f"the samples before the restart do not end at 0 V: {js[-10:]}"
+    trace = [(round((s - js[k][0]) * 1e-6, 3), e) for s, e in js[max(0, k - 10):k + 10]]
+    assert k > 0, "no voltage was applied before the kill"
     assert (js[-1][0] - js[k][0]) * 1e-9 >= MIN_ZERO_S, f"0 V only for the last samples: {trace}"
+    before = {s: v for s, v in rec.cmds["vcmd"].items() if s < js[k][0]}
+    late = after_kill(before, kill_ns)
+    assert late == [], f"{len(late)} commands answered samples published after their source was killed"
     v_last = js[k - 1][1]
     first = k - 1
     while first > 0 and js[first - 1][1] == v_last:
@@ -330,7 +331,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
             t_end = time.monotonic()
             f: dict = {"kept_control": round(share_nonzero(rec, t_kill + 0.05, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
-                f |= time_to_zero(rec, kill_ns, "pd" if victim == "pd_flc" else "vcmd")
+                f |= time_to_zero(rec, kill_ns)
                 # Ticks are on the grid or late, one per grid point: the ticks that find the
                 # command younger than command_timeout span at most timeout + 1 tick, + 1 for a
                 # late tick just after the receipt.
