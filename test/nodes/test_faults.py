@@ -25,11 +25,12 @@ import os
 import pathlib
 import signal
 import subprocess
+import sys
 import time
 
 import psutil
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain, stop_processes
+from rosgraph import BIN, Probe, env_for, new_domain, shm_in_use, stop_processes
 
 
 
@@ -192,24 +193,31 @@ def after_kill(stamps, kill_ns: int) -> list[int]:
     return sorted(s for s in stamps if s > kill_ns + 5_000_000)
 
 
-def time_to_zero(rec: Recorder, kill_ns: int, t_restart: float) -> dict[str, float]:
-    """The plant's samples up to the restart must end in a run at 0 V of at least
-    :data:`MIN_ZERO_S` (the source is dead), preceded by a run of one voltage that some command
-    carried (the last the plant applied; not necessarily the newest the probe saw, which a
-    starved plant may never have received in time). Returned, in stamp time: ``held_ms``, how
-    long that voltage was reported, ``from_stamp_ms`` from its command's stamp to the first
-    period at 0 V (the hold plus the command's latency), and ``zero_stamp``, the stamp of the
-    first sample at 0 V, to look up the plant's own wall-clock figures."""
-    before = rec.received("vcmd", 0.0, t_restart)
-    late = after_kill(before, kill_ns)
-    assert late == [], f"{len(late)} commands answered samples published after their source was killed"
-    js = [(s, e) for s, e, rx in rec.js if rx < t_restart]
-    k = len(js)
+def time_to_zero(rec: Recorder, kill_ns: int) -> dict[str, float]:
+    """Judged on the plant's stamps over the whole record: after the kill the plant's samples
+    reach a run at 0 V (the source is dead) of at least :data:`MIN_ZERO_S`, ended by the first
+    voltage applied again (a restarted source) or the record's end; before it, a run of one
+    voltage that some command carried (the last the plant applied; not necessarily the newest
+    the probe saw, which a starved plant may never have received in time), and no command
+    answering a sample after the kill. Returned, in stamp time: ``held_ms``, how long that
+    voltage was reported, ``from_stamp_ms`` from its command's stamp to the first period at 0 V
+    (the hold plus the command's latency), and ``zero_stamp``, the stamp of the first sample at
+    0 V, to look up the plant's own wall-clock figures."""
+    every = sorted({s: e for s, e, _ in rec.js}.items())
+    start = next((i for i, (s, _) in enumerate(every) if s > kill_ns), len(every))
+    zero = next((i for i in range(start, len(every)) if every[i][1] == 0.0), None)
+    assert zero is not None, f"the plant never reported 0 V after the kill: {every[start:start + 10]}"
+    end = next((i for i in range(zero, len(every)) if every[i][1] != 0.0), len(every))
+    js = every[:end]
+    k = zero
     while k > 0 and js[k - 1][1] == 0.0:
         k -= 1
-    trace = [(round((s - js[k][0]) * 1e-6, 3), e) for s, e in js[max(0, k - 10):k + 10]] if k < len(js) else []
-    assert 0 < k < len(js), f"the samples before the restart do not end at 0 V: {js[-10:]}"
+    trace = [(round((s - js[k][0]) * 1e-6, 3), e) for s, e in js[max(0, k - 10):k + 10]]
+    assert k > 0, "no voltage was applied before the kill"
     assert (js[-1][0] - js[k][0]) * 1e-9 >= MIN_ZERO_S, f"0 V only for the last samples: {trace}"
+    before = {s: v for s, v in rec.cmds["vcmd"].items() if s < js[k][0]}
+    late = after_kill(before, kill_ns)
+    assert late == [], f"{len(late)} commands answered samples published after their source was killed"
     v_last = js[k - 1][1]
     first = k - 1
     while first > 0 and js[first - 1][1] == v_last:
@@ -323,7 +331,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
             t_end = time.monotonic()
             f: dict = {"kept_control": round(share_nonzero(rec, t_kill + 0.05, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
-                f |= time_to_zero(rec, kill_ns, t_restart)
+                f |= time_to_zero(rec, kill_ns)
                 # Ticks are on the grid or late, one per grid point: the ticks that find the
                 # command younger than command_timeout span at most timeout + 1 tick, + 1 for a
                 # late tick just after the receipt.
@@ -387,12 +395,20 @@ def shm_owned(pid: int) -> set[str]:
     return owned
 
 
+DRIVEN_PROBE = pathlib.Path(__file__).parents[1] / "driven_probe.py"
+DRIVEN = 300
+"""Samples with a voltage applied that the plant must report before the SIGINT."""
+
+
 def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
-    """SIGINT to ``fjm run`` a second into a 20 degree step: exit 130, no node left, the plant's last
-    samples at 0 V (from the run's own bag, whose recorder stops last), and no segment a node
-    created left in /dev/shm. No probe takes part: Fast DDS keeps the port segments a process has
-    talked to until that process exits, which would be the test's own. The hub latch is widened
-    so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide a wrong order).
+    """SIGINT to ``fjm run`` once the plant has reported :data:`DRIVEN` samples with a voltage
+    applied after a 20 degree step (a probe process sees them; it runs on UDP and exits first):
+    exit 130, no node left, the bag holds those samples and ends at 0 V (its recorder stops
+    last), and no segment a node created left in /dev/shm unused (one that a live process of a
+    concurrent test shares is not this run's leak). No probe runs in the test process:
+    Fast DDS keeps the port segments a process has talked to until that process exits. The hub
+    latch is widened so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide
+    a wrong order).
     The run names shared memory (``--transport shm``), the transport that leaves segments."""
     import re
 
@@ -418,8 +434,10 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
             found = re.findall(r"after ([0-9.]+) s", ref_log.read_text()) if ref_log.exists() else []
             step = float(found[0]) if found else None
         assert step is not None, (tmp_path / "fjm_run.log").read_text()
-        while time.time() < step + 1.0 and run.poll() is None:
-            time.sleep(0.1)
+        probe = subprocess.run([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), "120"], env=env,
+                               capture_output=True, text=True, timeout=180)
+        assert probe.returncode == 0, probe.stdout + probe.stderr
+        assert run.poll() is None, (tmp_path / "fjm_run.log").read_text()
         nodes = psutil.Process(run.pid).children(recursive=True)
         assert len(nodes) >= 6, nodes
         held = shm_owned(run.pid).union(*(shm_owned(p.pid) for p in nodes))
@@ -436,11 +454,13 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     stray = [p.pid for p in nodes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     assert stray == [], stray
     joints = read_bag(bag).joints
-    assert (joints.values[:, 4] != 0.0).any(), "the run never drove the plant"
+    driven = int((joints.values[:, 4] != 0.0).sum())
+    assert driven >= DRIVEN, f"the bag holds {driven} samples with a voltage applied; the probe saw {DRIVEN}"
     assert json.loads((out / "logs" / "plant_stats.json").read_text()).get("hub_trips", 0) == 0
     last = joints.values[-5:, 4].tolist()
     assert last[-1] == 0.0, f"the plant stopped with {last[-1]} V applied (last efforts {last})"
-    leaked = {p for p in held if os.path.exists(p) and os.path.basename(p) not in before}
+    in_use = shm_in_use()
+    leaked = {p for p in held if os.path.exists(p) and os.path.basename(p) not in before | in_use}
     assert leaked == set(), leaked
     print(f"\nfjm run SIGINT: {len(nodes)} nodes stopped, {len(held)} segments created and released, "
           f"last efforts {last}")
