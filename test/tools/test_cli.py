@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+from fjm_control.core.calibrated import NC_FLC_CALIBRATED
 from fjm_control.tools import calibrate, cli
 
 
@@ -30,13 +31,21 @@ def test_calibrate_summary_names_both_results_without_json():
     assert not text.lstrip().startswith("{")
 
 
-def test_calibrate_with_json_prints_the_result_alone():
+def test_calibrate_with_json_prints_the_result_alone(monkeypatch, capsys):
+    """The searches are replaced by their results (the search itself runs in .ci/run's --quick)."""
     import json
-    import subprocess
-    import sys
 
-    p = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "calibrate", "--quick", "--json"],
-                       capture_output=True, text=True, timeout=300)
-    assert p.returncode == 0 and p.stderr == "", p.stderr
-    out = json.loads(p.stdout)
-    assert out["shaper"]["name"] == "zvdd" and "nc_flc" in out
+    shaper = calibrate.ShaperConfig("zvdd", 2 * math.pi * 3.0, 0.1)
+    monkeypatch.setattr(calibrate, "search_shaper",
+                        lambda *a, log, step: (log("grid"), step(), (shaper, _metrics(0.45), 0.25, []))[2])
+    monkeypatch.setattr(calibrate, "search_nc",
+                        lambda *a, log, step, **kw: (log("de"), step(), (NC_FLC_CALIBRATED, _metrics(0.28),
+                                                                        {"score_targets": 1.2}))[2])
+    assert calibrate.main(["--quick", "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert err == ""
+    doc = json.loads(out)
+    assert doc["shaper"]["name"] == "zvdd" and doc["nc_flc"]["alpha_range"] == NC_FLC_CALIBRATED.alpha_range
+    assert calibrate.main(["--quick"]) == 0
+    text = capsys.readouterr().out
+    assert "grid" in text and "shaper: zvdd" in text and not text.lstrip().startswith("{")
