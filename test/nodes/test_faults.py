@@ -193,23 +193,30 @@ def after_kill(stamps, kill_ns: int) -> list[int]:
     return sorted(s for s in stamps if s > kill_ns + 5_000_000)
 
 
-def time_to_zero(rec: Recorder, kill_ns: int) -> dict[str, float]:
-    """Judged on the plant's stamps over the whole record: after the kill the plant's samples
-    reach a run at 0 V (the source is dead) of at least :data:`MIN_ZERO_S`, ended by the first
-    voltage applied again (a restarted source) or the record's end; before it, a run of one
-    voltage that some command carried (the last the plant applied; not necessarily the newest
-    the probe saw, which a starved plant may never have received in time), and no command
-    answering a sample after the kill. Returned, in stamp time: ``held_ms``, how long that
-    voltage was reported, ``from_stamp_ms`` from its command's stamp to the first period at 0 V
-    (the hold plus the command's latency), and ``zero_stamp``, the stamp of the first sample at
-    0 V, to look up the plant's own wall-clock figures."""
+def time_to_zero(rec: Recorder, t_kill: float, kill_ns: int) -> dict[str, float]:
+    """Judged on the plant's stamps over the whole record (its stamps may lag the wall clock, so
+    the kill is placed only after the last sample the probe had received by then): the longest
+    run at 0 V after that sample lasts at least :data:`MIN_ZERO_S` (the source is dead); before
+    it, a run of one voltage that some command carried (the last the plant applied; not
+    necessarily the newest the probe saw, which a starved plant may never have received in
+    time), and no command answering a sample surely published after the kill. Returned, in stamp
+    time: ``held_ms``, how long that voltage was reported, ``from_stamp_ms`` from its command's
+    stamp to the first period at 0 V (the hold plus the command's latency), and ``zero_stamp``,
+    the stamp of the first sample at 0 V, to look up the plant's own wall-clock figures."""
+    last_before = max(s for s, _, rx in rec.js if rx < t_kill)
     every = sorted({s: e for s, e, _ in rec.js}.items())
-    start = next((i for i, (s, _) in enumerate(every) if s > kill_ns), len(every))
-    zero = next((i for i in range(start, len(every)) if every[i][1] == 0.0), None)
-    assert zero is not None, f"the plant never reported 0 V after the kill: {every[start:start + 10]}"
-    end = next((i for i in range(zero, len(every)) if every[i][1] != 0.0), len(every))
+    runs, k = [], None
+    for i, (s, e) in enumerate(every):
+        if s <= last_before or e != 0.0:
+            k = None
+            continue
+        if k is None:
+            k = i
+            runs.append([i, i + 1])
+        runs[-1][1] = i + 1
+    assert runs, "the plant never reported 0 V after the kill"
+    k, end = max(runs, key=lambda r: every[r[1] - 1][0] - every[r[0]][0])
     js = every[:end]
-    k = zero
     while k > 0 and js[k - 1][1] == 0.0:
         k -= 1
     trace = [(round((s - js[k][0]) * 1e-6, 3), e) for s, e in js[max(0, k - 10):k + 10]]
@@ -331,7 +338,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
             t_end = time.monotonic()
             f: dict = {"kept_control": round(share_nonzero(rec, t_kill + 0.05, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
-                f |= time_to_zero(rec, kill_ns)
+                f |= time_to_zero(rec, t_kill, kill_ns)
                 # Ticks are on the grid or late, one per grid point: the ticks that find the
                 # command younger than command_timeout span at most timeout + 1 tick, + 1 for a
                 # late tick just after the receipt.
