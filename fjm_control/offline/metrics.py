@@ -101,15 +101,16 @@ def _as_1d(name: str, a: ArrayLike) -> NDArray[np.float64]:
     return arr
 
 
-def _check_time(t: NDArray[np.float64], n: int, y_name: str = "y") -> None:
+def _check_time(t: NDArray[np.float64], n: int, y_name: str = "y", t_name: str = "t") -> None:
+    """ValueError unless the axis ``t`` (named ``t_name``) has ``n`` points, finite and increasing."""
     if t.size != n:
         raise ValueError(
-            f"t and {y_name} must have the same length, got {t.size} and {n}"
+            f"{t_name} and {y_name} must have the same length, got {t.size} and {n}"
         )
     if not np.all(np.isfinite(t)):
-        raise ValueError("t must be finite")
+        raise ValueError(f"{t_name} must be finite")
     if t.size > 1 and not np.all(np.diff(t) > 0):
-        raise ValueError("t must be strictly increasing")
+        raise ValueError(f"{t_name} must be strictly increasing")
 
 
 def _resolve(value: float | None, default: float) -> float:
@@ -420,14 +421,7 @@ def find_modes(
     """
     f_arr = _as_1d("f", f)
     p_arr = _as_1d("pxx_db", pxx_db)
-    if f_arr.size != p_arr.size:
-        raise ValueError(
-            f"f and pxx_db must have the same length, got {f_arr.size} and {p_arr.size}"
-        )
-    if not np.all(np.isfinite(f_arr)):
-        raise ValueError("f must be finite")
-    if f_arr.size > 1 and not np.all(np.diff(f_arr) > 0):
-        raise ValueError("f must be strictly increasing")
+    _check_time(f_arr, p_arr.size, "pxx_db", "f")
 
     if ref_freqs is not None:
         if not (np.isfinite(window_hz) and window_hz > 0.0):
