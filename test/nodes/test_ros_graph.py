@@ -80,12 +80,18 @@ def assert_applied_voltages_are_commands(b, limit=None):
 
 def assert_mixer_sums_its_inputs(b, inputs):
     """Each mixer output for a stamp is the primary's answer to that stamp plus, per other input,
-    nothing or that input's answer to the same or an earlier stamp (policy ``primary`` holds it)."""
+    nothing or that input's answer to the same or an earlier stamp (policy ``primary`` holds it).
+    The recorder may match a topic after its first messages (discovery): outputs before the first
+    recorded primary answer are not judged."""
     primary = dict(zip(b.commands[inputs[0]].stamp_ns.tolist(), b.commands[inputs[0]].values.tolist()))
     others = [dict(zip(b.commands[n].stamp_ns.tolist(), b.commands[n].values.tolist())) for n in inputs[1:]]
     out = dict(zip(b.voltage_cmd.stamp_ns.tolist(), b.voltage_cmd.values.tolist()))
-    assert out and set(out) <= set(primary)
+    assert out and primary
+    unjudged = set(out) - set(primary)
+    assert all(s < min(primary) for s in unjudged), "an output whose primary answer the bag lacks"
     for s, v in out.items():
+        if s in unjudged:
+            continue
         rest = v - primary[s]
         if not others:
             assert rest == 0.0, (s, v, primary[s])

@@ -29,6 +29,9 @@ RUNS = {"one node": 'run_node(factory, ["self_interrupting"])',
 @pytest.mark.parametrize("run", RUNS)
 @pytest.mark.parametrize("wrapped", [True, False])
 def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path, wrapped, run):
+    """Through the entry module the early SIGINT ends the run cleanly (0) before a node is built;
+    without it the process fails either way (KeyboardInterrupt in the middle of an import, or, when
+    Python swallows it there, the node built after the signal): which one is not deterministic."""
     (tmp_path / "self_interrupting.py").write_text(SELF_INTERRUPTING.replace("RUN", RUNS[run]))
     code = ("import sys; from fjm_control.ros.entry import _entry; sys.exit(_entry('self_interrupting:main')())"
             if wrapped else "import sys, self_interrupting; sys.exit(self_interrupting.main())")
@@ -36,7 +39,7 @@ def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path,
     if wrapped:
         assert p.returncode == 0, p.stderr
     else:
-        assert p.returncode != 0 and "KeyboardInterrupt" in p.stderr, (p.returncode, p.stderr)
+        assert p.returncode != 0, (p.returncode, p.stderr)
 
 
 def test_every_node_executable_goes_through_the_entry_module():
