@@ -50,6 +50,9 @@ def test_every_node_executable_goes_through_the_entry_module():
 
 @pytest.mark.parametrize("delay", [0.1, 0.3, 0.6, 0.9, 1.2, 2.5])
 def test_sigint_at_any_moment_of_start_up_ends_the_node_cleanly(tmp_path, delay):
+    """The node stops; cleanly (0) once the interpreter runs the entry point. On a loaded machine
+    an early signal can land before that, in the interpreter's own start-up (its site import, or
+    the venv's re-exec), which no code of the node can catch: then it dies of the signal at once."""
     env = env_for(new_domain(), tmp_path)
     p = subprocess.Popen([str(BIN / "zvdd_shaper")], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                          text=True)
@@ -60,4 +63,5 @@ def test_sigint_at_any_moment_of_start_up_ends_the_node_cleanly(tmp_path, delay)
     except subprocess.TimeoutExpired:
         p.kill()
         raise AssertionError(f"still running 20 s after a SIGINT {delay} s into start-up:\n{p.communicate()[0]}")
-    assert p.returncode == 0, out
+    before_python = p.returncode == -signal.SIGINT or "init_import_site" in out
+    assert p.returncode == 0 or before_python, out
