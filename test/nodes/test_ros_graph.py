@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from rosgraph import BIN, Probe, env_for, processes
 
+from fjm_control.core.mixer import MixerConfig
 from fjm_control.tools import run as fjm_run
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, simulate
@@ -78,9 +79,14 @@ def assert_applied_voltages_are_commands(b, limit=None):
     assert answered, "no command was ever applied"
 
 
+MIXER_LIMIT = MixerConfig().voltage_limit
+"""V: the mixer clamps the sum (its default, which the schemes' parameter files keep)."""
+
+
 def assert_mixer_sums_its_inputs(b, inputs):
     """Each mixer output for a stamp is the primary's answer to that stamp plus, per other input,
-    nothing or that input's answer to the same or an earlier stamp (policy ``primary`` holds it).
+    nothing or that input's answer to the same or an earlier stamp (policy ``primary`` holds it),
+    clamped to the mixer's limit.
     The recorder may match a topic after its first messages (discovery): outputs before the first
     recorded primary answer are not judged."""
     primary = dict(zip(b.commands[inputs[0]].stamp_ns.tolist(), b.commands[inputs[0]].values.tolist()))
@@ -92,12 +98,9 @@ def assert_mixer_sums_its_inputs(b, inputs):
     for s, v in out.items():
         if s in unjudged:
             continue
-        rest = v - primary[s]
-        if not others:
-            assert rest == 0.0, (s, v, primary[s])
-            continue
         seen = [0.0] + [x for o in others for t, x in o.items() if t <= s]
-        assert min(abs(rest - x) for x in seen) <= 1e-9 * max(1.0, abs(v)), (s, v, primary[s])
+        sums = [max(-MIXER_LIMIT, min(MIXER_LIMIT, primary[s] + x)) for x in seen]
+        assert min(abs(v - x) for x in sums) <= 1e-9 * max(1.0, abs(v)), (s, v, primary[s])
 
 
 @pytest.mark.parametrize("scheme", SCHEMES)
