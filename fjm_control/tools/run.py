@@ -37,6 +37,9 @@ from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 IDLE_READER = "fjm_control.nodes.idle_reader"
 """The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
 PLANTS = ("plant_sim", "external")
+LOCKSTEP_DRAIN_S = 2.0
+"""A lock-step plant exits after its last sample, possibly before this process has taken in the
+last ones still in flight: the record ends only once no sample has come for this long."""
 RECORDER_DRAIN_S = 0.5
 """After the other nodes have stopped, the recorder gets this long to take in what is in flight."""
 LOCKSTEP_TIMEOUT_S = 60.0
@@ -207,9 +210,12 @@ class Recording:
     schedule: object | None = None
     first_ns: int | None = None
     last_ns: int | None = None
+    added_at: float = 0.0
+    """``time.monotonic()`` of the newest sample taken in."""
 
     def add(self, ns: int, row: tuple[float, ...]) -> None:
         self.samples[ns] = row
+        self.added_at = time.monotonic()
         if self.first_ns is None or ns < self.first_ns:
             self.first_ns = ns
         if self.last_ns is None or ns > self.last_ns:
@@ -357,7 +363,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             plant = procs.get("plant_sim", procs.get("composed"))
             if progress is not None:
                 progress(min(duration, len(r.samples) / rate))
-            return len(r.samples) >= n_expected or plant.poll() is not None
+            quiet = time.monotonic() - r.added_at > LOCKSTEP_DRAIN_S
+            return len(r.samples) >= n_expected or (plant.poll() is not None and quiet)
         step = _step_time_ns(r)
         if step is None or r.last_ns is None:
             return False
