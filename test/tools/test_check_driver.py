@@ -121,8 +121,9 @@ def test_the_driver_template_conforms(domain, tmp_path):
 
 @pytest.mark.parametrize("name", BROKEN_DRIVERS)
 def test_each_broken_driver_fails_exactly_its_clauses(name, domain, tmp_path):
-    """Exactly its value clauses fail, and its timing clauses fail too (a load only adds
-    timing failures, never removes one: a driver without a watchdog never zeroes)."""
+    """Its clauses fail, value and timing ones (a load can add failures, never remove one: a
+    driver without a watchdog never zeroes, one without a clamp never clamps); that exactly they
+    fail is the loopback's test (test_driver_contract.py), which no load reaches."""
     module = importlib.import_module(name)
     env = env_for(domain, tmp_path)
     p = start(env, tmp_path, [sys.executable, str(BROKEN / f"{name}.py"), "--ros-args", *module.ARGS,
@@ -134,7 +135,7 @@ def test_each_broken_driver_fails_exactly_its_clauses(name, domain, tmp_path):
     assert "error" not in report, (report, log)
     assert code == 1
     fails, timing = judged(report)
-    assert fails == module.FAILS - TIMING and timing >= module.FAILS & TIMING, report["text"]
+    assert fails >= module.FAILS - TIMING and timing >= module.FAILS & TIMING, report["text"]
     assert "DOES NOT CONFORM" in report["text"]
 
 
