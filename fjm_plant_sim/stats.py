@@ -29,16 +29,34 @@ def latency_warning_spec() -> Any:
                     "1 kHz (fjm reproduce)")
 
 
+MAX_COMMAND_AGE = 0.004
+"""s: the default ``max_command_age`` of ``plant_sim`` and ``fjm_driver``, below the smallest
+delay margin of the paper's schemes at 1 kHz (5 ms, PD-FLC-FLC)."""
+
+STALE = "stale answer"
+"""The bad-input kind of a command dropped by ``max_command_age``."""
+
+
+def max_command_age_spec() -> Any:
+    """The ``max_command_age`` parameter (s) of ``plant_sim`` and ``fjm_driver``."""
+    return spec(MAX_COMMAND_AGE, 0.0, 10.0, unit="s", read_only=True,
+                doc="drop (and count as bad input) a command that arrives more than this after the "
+                    "sample it answers was published: a stale answer is never applied; 0 = off. "
+                    "Default: below the smallest delay margin of the paper's schemes at 1 kHz")
+
+
 class SentSamples:
     """When each of the last ``keep`` samples was sent, so a command's latency can be measured
-    (s, ``time.monotonic``), and how many answers came later than ``warn_above`` (s; 0 = never).
+    (s, ``time.monotonic``), how many answers came later than ``warn_above`` (s; 0 = never),
+    and whether an answer is stale: later than ``max_age`` (s; 0 = never).
 
     Samples are sent by the sample loop and answered on the executor thread: the sent times
     and the newest stamp are kept under one lock.
     """
 
-    def __init__(self, warn_above: float = 0.0, keep: int = 256) -> None:
+    def __init__(self, warn_above: float = 0.0, keep: int = 256, max_age: float = 0.0) -> None:
         self.warn_above = warn_above
+        self.max_age = max_age
         self.keep = keep
         self.over = 0
         self._lock = threading.Lock()
@@ -70,6 +88,22 @@ class SentSamples:
             self.over += 1
         return latency
 
+    def stale(self, ns: int, latency: float | None) -> str | None:
+        """Why a command answering the sample stamped ``ns`` (ns) with ``latency`` (s, None: that
+        sample's send time is not known) is too old to apply, or None. Without a latency, the
+        stamp judges: older than the newest sample by more than ``max_age``."""
+        if not self.max_age > 0.0:
+            return None
+        if latency is None:
+            newest = self.newest_ns()
+            if newest is None or (newest - ns) * 1e-9 <= self.max_age:
+                return None
+            return (f"answers a sample stamped {(newest - ns) * 1e-6:.1f} ms before the newest "
+                    f"(max_command_age {self.max_age * 1e3:g} ms)")
+        if latency <= self.max_age:
+            return None
+        return f"arrived {latency * 1e3:.1f} ms after its sample (max_command_age {self.max_age * 1e3:g} ms)"
+
     def late(self, latency: float | None) -> bool:
         """Whether ``latency`` (s) passes the warning threshold."""
         return latency is not None and 0.0 < self.warn_above < latency
@@ -90,12 +124,12 @@ class LoopStats:
     ``lockstep_timeouts``.
     """
 
-    def __init__(self, dt: float, warn_above: float = 0.0) -> None:
+    def __init__(self, dt: float, warn_above: float = 0.0, max_age: float = 0.0) -> None:
         self.dt = dt
         self.counts = {"samples": 0, "stale_in_control": 0, "late": 0, "lockstep_timeouts": 0}
         self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
         self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
-        self.sent = SentSamples(warn_above)
+        self.sent = SentSamples(warn_above, max_age=max_age)
         self._stale_pending = 0
         self._had_command = False
 

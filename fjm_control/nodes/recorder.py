@@ -6,7 +6,9 @@ leaves uninitialised is written as zeros; no rclpy message object is built); the
 time is the receive time on this node's clock, as ``ros2 bag record`` does, and
 readers take time from the header stamps. A topic enters the bag with its
 first message, with the QoS its publishers offer. The bag is flushed every
-``flush_period`` s and closed (``metadata.yaml`` written) on SIGINT/SIGTERM.
+``flush_period`` s and closed (``metadata.yaml`` written) on SIGINT/SIGTERM, once no
+message has come for :data:`DRAIN_QUIET_S` or a joint state stamped after the signal has
+(a recorder behind the stream first takes in what its reader still holds).
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import pathlib
+import struct
+import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -22,10 +26,15 @@ from std_msgs.msg import Float64MultiArray
 
 from fjm_control.io.bag import CONTROL_DURATION_KEY, DISTROS, STORAGES, BagError, BagWriter, QosSpec
 from fjm_control.core.params import check, spec
-from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, JOINT_STATES, SCHEDULE_TYPE, TOPIC_TYPES
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import LATCHED_QOS, RECORDER_QOS
 from fjm_control.ros.spin import run_node
+
+
+DRAIN_QUIET_S = 0.5
+"""On SIGINT/SIGTERM the recorder goes on recording until no message has come for this long (s):
+a recorder that fell behind keeps what its reader still holds (``ros/spin.py`` ``drain``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +52,16 @@ class RecorderConfig:
 
     def __post_init__(self) -> None:
         check(self)
+
+
+def cdr_header_stamp_ns(data: bytes) -> int | None:
+    """The ``header.stamp`` (ns) of a serialised message that starts with a std_msgs/Header
+    (JointState), read from its CDR bytes; None if they are too short."""
+    if len(data) < 12:
+        return None
+    order = "<" if data[1] & 1 else ">"
+    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 def _qos_spec(q) -> QosSpec:
@@ -87,6 +106,10 @@ class RecorderNode(Node):
         if c.control_duration > 0.0:
             self.writer.set_custom(CONTROL_DURATION_KEY, repr(c.control_duration))
         self.undecodable = 0
+        self.drain_quiet_s = DRAIN_QUIET_S
+        self.last_input_at = time.monotonic()
+        self._drain_from_ns: int | None = None
+        self._newest_after_stop = False
         for topic, msgtype in self.types.items():
             cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORDER_QOS)
             self.create_subscription(cls, topic, self._callback(topic), qos, raw=True)
@@ -103,8 +126,12 @@ class RecorderNode(Node):
         clock = self.get_clock()
 
         def cb(data: bytes) -> None:
+            self.last_input_at = time.monotonic()
             if w.closed:
                 return
+            if self._drain_from_ns is not None and topic == JOINT_STATES:
+                stamp = cdr_header_stamp_ns(data)
+                self._newest_after_stop |= stamp is not None and stamp >= self._drain_from_ns
             self._ensure(topic)
             try:
                 w.write_cdr(topic, clock.now().nanoseconds, data)
@@ -113,6 +140,16 @@ class RecorderNode(Node):
                 if self.undecodable == 1 or self.undecodable % 1000 == 0:
                     self.get_logger().warning(f"recorder: {exc} ({self.undecodable} so far)")
         return cb
+
+    def begin_drain(self) -> None:
+        """Stopping: from now on, watch for a joint state stamped after this moment."""
+        self._drain_from_ns = self.get_clock().now().nanoseconds
+
+    def drained(self) -> bool:
+        """A joint state stamped after the stop has been recorded: the ones before it are in (a
+        topic's messages arrive in order); a lock-step run's sim-time stamps never say so, its
+        quiet stream does."""
+        return self._newest_after_stop
 
     def on_exit(self) -> None:
         self.writer.close()

@@ -55,6 +55,7 @@ class Contract:
     rate_hz: float = 1000.0
     voltage_limit: float | None = None
     command_timeout: float = 0.003
+    max_command_age: float | None = None
     hub_limit: float | None = None
     probe_volts: float = 1.0
     passive_s: float = 3.0
@@ -71,6 +72,12 @@ class Contract:
     def settle_ns(self) -> int:
         """Samples this soon after a phase starts may still show the previous phase's voltage."""
         return int(max(5.0 * self.period, 2.0 * self.command_timeout + 0.005) * 1e9)
+
+    @property
+    def stale_lag(self) -> int:
+        """Samples back the stale answers' stamps are: well past ``max_command_age``."""
+        age = self.max_command_age if self.max_command_age is not None else 0.0
+        return int(math.ceil(2.0 * age * self.rate_hz)) + 2
 
     @property
     def clamp_probe(self) -> float:
@@ -107,19 +114,29 @@ class Sample:
 @dataclasses.dataclass(frozen=True)
 class Step:
     """The checker's answer to one sample: ``command`` in V, a :data:`BAD_COMMANDS` kind, or None
-    (send nothing); ``action`` ``"reset"`` calls ``/fjm/reset``."""
+    (send nothing), stamped with the sample received ``lag`` samples before this one (0: this
+    one); ``action`` ``"reset"`` calls ``/fjm/reset``."""
 
     phase: str
     command: float | str | None = None
     action: str | None = None
+    lag: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
 class Verdict:
+    """A clause's result. ``late``: the failure is one that commands arriving late can cause on
+    their own (too few samples applied what was sent: a loaded machine, or a slow checker), as
+    opposed to a wrong value, which no delay explains."""
+
     clause: str
     status: str
     detail: str
     figures: dict = dataclasses.field(default_factory=dict)
+    late: bool = False
+
+
+LATE_NOTE = " (late commands alone can cause this: rerun on an idle machine)"
 
 
 class Context:
@@ -134,7 +151,7 @@ class Context:
 
 
 def _hold(ctx: Context, s: Sample, phase: str, seconds: float, command: Any,
-          until: Callable[[Sample], bool] | None = None) -> Generator[Step, Sample, Sample]:
+          until: Callable[[Sample], bool] | None = None, lag: int = 0) -> Generator[Step, Sample, Sample]:
     """Answer samples with ``command`` for ``seconds`` of stamps (or until ``until``); returns the
     first sample not answered. Before any phase that commands, :class:`Refused` if another
     command source (or a second sample source) is on the graph."""
@@ -144,7 +161,7 @@ def _hold(ctx: Context, s: Sample, phase: str, seconds: float, command: Any,
             raise Refused(f"stopped before {phase!r}: {', '.join(others)} appeared on the graph")
     end = s.stamp_ns + int(seconds * 1e9)
     while s.stamp_ns < end and not (until is not None and until(s)):
-        s = yield Step(phase, command(s) if callable(command) else command)
+        s = yield Step(phase, command(s) if callable(command) else command, lag=lag)
     return s
 
 
@@ -165,6 +182,9 @@ def program(c: Contract, ctx: Context) -> Generator[Step | None, Sample, None]:
     kinds = iter(BAD_COMMANDS * 10_000)
     s = yield from _hold(ctx, s, "bad commands", 0.2, lambda _: next(kinds))
     s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
+    if c.max_command_age is not None:
+        s = yield from _hold(ctx, s, "stale answers", 0.2, V, lag=c.stale_lag)
+        s = yield from _hold(ctx, s, "zero", 0.1, 0.0)
     if c.voltage_limit is not None:
         C = c.clamp_probe
         s = yield from _hold(ctx, s, "clamp +", 0.06, C)
@@ -243,6 +263,22 @@ def _well_formed(s: Sample) -> bool:
             and len(s.effort) == 2)
 
 
+def _mostly_zero(samples: Sequence[Sample], want: float) -> bool:
+    """Fewer than half of ``samples`` applied ``want`` (V) and the rest report 0 V (the watchdog's
+    answer to late commands)."""
+    match, zero, other = _echo(samples, want)
+    return not other and match < 0.5 * len(samples)
+
+
+def _failed_if(clause: str, parts: list[str], fails: list[str], wrong: bool, figures: dict | None = None) -> Verdict:
+    """Pass unless ``fails``; a failure without a ``wrong`` value is marked :attr:`Verdict.late`."""
+    if not fails:
+        return Verdict(clause, "pass", "; ".join(parts), figures if figures is not None else {})
+    late = not wrong
+    return Verdict(clause, "fail", "; ".join(parts + fails) + (LATE_NOTE if late else ""),
+                   figures if figures is not None else {}, late)
+
+
 def _echo(samples: Sequence[Sample], want: float) -> tuple[int, int, list[float]]:
     """(matching, zero, other values) of the applied voltage against ``want`` (V)."""
     match = zero = 0
@@ -270,13 +306,13 @@ def evaluate(samples: Sequence[Sample], c: Contract, graph: Verdict | None = Non
     if not moved:
         return out + [Verdict(k, "fail", "the motion phases never ran (samples stopped?)")
                       for k in MOVING_CLAUSES]
-    out += [_bad_commands(samples, c), _sign_hub(samples, c), _sign_deflection(samples, c),
+    out += [_bad_commands(samples, c), _stale(samples, c), _sign_hub(samples, c), _sign_deflection(samples, c),
             _effort_echo(samples, c), _clamp(samples, c), _watchdog(samples, c)]
     out += _hub(samples, c, reset)
     return out
 
 
-MOVING_CLAUSES = ("bad commands ignored", "sign: hub", "sign: deflection", "effort = applied voltage",
+MOVING_CLAUSES = ("bad commands ignored", "stale answers ignored", "sign: hub", "sign: deflection", "effort = applied voltage",
                   "clamp", "watchdog", "hub limit: trip", "hub limit: latch and reset")
 
 
@@ -381,7 +417,7 @@ def _idle(samples: Sequence[Sample], c: Contract) -> Verdict:
 def _bad_commands(samples: Sequence[Sample], c: Contract) -> Verdict:
     w = _phase(samples, "bad commands", c)
     if not w:
-        return Verdict("bad commands ignored", "fail", "no samples in the phase")
+        return Verdict("bad commands ignored", "fail", "no samples in the phase", late=True)
     _, zero, other = _echo(w, 0.0)
     if other:
         return Verdict("bad commands ignored", "fail",
@@ -391,10 +427,25 @@ def _bad_commands(samples: Sequence[Sample], c: Contract) -> Verdict:
                    f"commands ({', '.join(BAD_COMMANDS)}) after 0 V")
 
 
+def _stale(samples: Sequence[Sample], c: Contract) -> Verdict:
+    name = "stale answers ignored"
+    if c.max_command_age is None:
+        return Verdict(name, "n/a", "the driver declares no max_command_age (0 or absent); "
+                       "give --max-command-age to test one")
+    w = _phase(samples, "stale answers", c)
+    if not w:
+        return Verdict(name, "fail", "no samples in the phase", late=True)
+    _, zero, other = _echo(w, 0.0)
+    old = f"{c.probe_volts:g} V answers stamped {c.stale_lag} samples back (max_command_age {c.max_command_age * 1e3:g} ms)"
+    if other:
+        return Verdict(name, "fail", f"{len(other)} of {len(w)} samples applied {old}, e.g. {other[0]:g} V")
+    return Verdict(name, "pass", f"0 V held through {len(w)} samples of {old} after 0 V")
+
+
 def _sign_hub(samples: Sequence[Sample], c: Contract) -> Verdict:
     w = _phase(samples, "sign +", c, settle=False)
     if len(w) < 2:
-        return Verdict("sign: hub", "fail", "no samples in the phase")
+        return Verdict("sign: hub", "fail", "no samples in the phase", late=True)
     d = w[-1].theta - w[0].theta
     figures = {"delta_theta_rad": d, "volts": c.probe_volts}
     detail = f"{c.probe_volts:g} V for 0.2 s moved theta by {d:+.4f} rad"
@@ -402,14 +453,16 @@ def _sign_hub(samples: Sequence[Sample], c: Contract) -> Verdict:
         return Verdict("sign: hub", "pass", detail, figures)
     if d <= -SIGN_MIN_RAD:
         return Verdict("sign: hub", "fail", detail + ": sign reversed", figures)
-    return Verdict("sign: hub", "fail", detail + f": did not move (need {SIGN_MIN_RAD} rad)", figures)
+    late = _mostly_zero(w, c.probe_volts)
+    return Verdict("sign: hub", "fail", detail + f": did not move (need {SIGN_MIN_RAD} rad)"
+                   + (LATE_NOTE if late else ""), figures, late)
 
 
 def _sign_deflection(samples: Sequence[Sample], c: Contract) -> Verdict:
     w = _phase(samples, "sign +", c, settle=False)
     w = [s for s in w if w and s.stamp_ns - w[0].stamp_ns <= 100_000_000]
     if len(w) < 2:
-        return Verdict("sign: deflection", "fail", "no samples in the phase")
+        return Verdict("sign: deflection", "fail", "no samples in the phase", late=True)
     a = np.array([s.alpha - w[0].alpha for s in w])
     lo, hi = float(a.min()), float(a.max())
     figures = {"alpha_min_rad": lo, "alpha_max_rad": hi}
@@ -419,20 +472,23 @@ def _sign_deflection(samples: Sequence[Sample], c: Contract) -> Verdict:
     if hi >= DEFLECTION_MIN_RAD and hi > -lo:
         return Verdict("sign: deflection", "fail", detail + ": reversed (alpha > 0 while accelerating +)",
                        figures)
-    return Verdict("sign: deflection", "fail", detail + ": no deflection seen", figures)
+    late = _mostly_zero(w, c.probe_volts)
+    return Verdict("sign: deflection", "fail", detail + ": no deflection seen" + (LATE_NOTE if late else ""),
+                   figures, late)
 
 
 def _effort_echo(samples: Sequence[Sample], c: Contract) -> Verdict:
-    parts, fails = [], []
+    parts, fails, wrong = [], [], False
     for name, want in (("sign +", c.probe_volts), ("sign -", -c.probe_volts)):
         w = _phase(samples, name, c)
         match, zero, other = _echo(w, want)
         parts.append(f"{want:+g} V: {match}/{len(w)} samples report it, {zero} report 0 V (watchdog)")
         if other:
             fails.append(f"{len(other)} report other values (e.g. {other[0]:g} V)")
+            wrong = True
         elif not w or match < 0.5 * len(w):
             fails.append(f"fewer than half report {want:+g} V")
-    return Verdict("effort = applied voltage", "fail" if fails else "pass", "; ".join(parts + fails))
+    return _failed_if("effort = applied voltage", parts, fails, wrong)
 
 
 def _clamp(samples: Sequence[Sample], c: Contract) -> Verdict:
@@ -442,26 +498,28 @@ def _clamp(samples: Sequence[Sample], c: Contract) -> Verdict:
     L = c.voltage_limit
     over = [s.volts for s in samples if abs(s.volts) > L * (1 + VOLT_TOL) + VOLT_TOL]
     parts, fails = [], []
+    wrong = bool(over)
     for name, want in (("clamp +", L), ("clamp -", -L)):
         w = _phase(samples, name, c)
-        match, zero, _ = _echo(w, want)
+        match, zero, other = _echo(w, want)
+        wrong = wrong or bool(other)
         cmd = math.copysign(c.clamp_probe, want)
         parts.append(f"{cmd:+g} V commanded: {match}/{len(w)} applied {want:+g} V")
         if not w or match < 0.5 * len(w):
             fails.append(f"fewer than half of the samples applied {want:+g} V")
     if over:
         fails.insert(0, f"{len(over)} samples applied beyond +-{L:g} V (up to {max(map(abs, over)):g} V)")
-    return Verdict("clamp", "fail" if fails else "pass", "; ".join(parts + fails), {"limit_v": L})
+    return _failed_if("clamp", parts, fails, wrong, {"limit_v": L})
 
 
 def _watchdog(samples: Sequence[Sample], c: Contract) -> Verdict:
     drive = _phase(samples, "watchdog drive", c, settle=False)
     silent = _phase(samples, "watchdog silent", c, settle=False)
     if not drive or not silent:
-        return Verdict("watchdog", "fail", "no samples in the phase")
+        return Verdict("watchdog", "fail", "no samples in the phase", late=True)
     applied = sum(1 for s in _phase(samples, "watchdog drive", c) if _close(s.volts, c.probe_volts))
     if not applied:
-        return Verdict("watchdog", "fail", f"the {c.probe_volts:g} V commands were never applied")
+        return Verdict("watchdog", "fail", f"the {c.probe_volts:g} V commands were never applied", late=True)
     t_s = drive[-1].stamp_ns
     live = [i for i, s in enumerate(silent) if not _close(s.volts, 0.0)]
     window = (silent[-1].stamp_ns - t_s) * 1e-9
@@ -494,8 +552,9 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
     j = next((i for i, s in enumerate(hub) if not abs(s.theta) <= lim), None)
     if j is None:
         peak = max(abs(s.theta) for s in hub)
+        late = _mostly_zero([s for s in hub if s.phase == "hub drive"], c.probe_volts)
         return [Verdict(n, "fail", f"the hub never passed the limit (reached {deg(peak):.1f} deg of "
-                        f"{deg(lim):g})") for n in names]
+                        f"{deg(lim):g})" + (LATE_NOTE if late else ""), late=late) for n in names]
     latched = [s for s in hub[j + 2:] if s.phase in ("hub drive", "hub latched")]
     live = [s for s in latched if not _close(s.volts, 0.0)]
     cross = hub[j]
@@ -526,7 +585,8 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
     rec = _phase(samples, "hub recover", c)
     back = sum(1 for s in rec if _close(s.volts, -math.copysign(c.probe_volts, s.theta)))
     end = [s for s in samples if s.phase == "hub settle"]
-    if not rec or back < 0.5 * len(rec):
+    few_inward = not rec or back < 0.5 * len(rec)
+    if few_inward:
         fails.append(f"inward commands applied in only {back} of {len(rec)} samples")
     if not end or not abs(end[-1].theta) <= lim:
         fails.append(f"the hub did not come back within the limit (at "
@@ -534,7 +594,10 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
     else:
         parts.append(f"drove back inward ({back}/{len(rec)} samples applied), ended at "
                      f"{deg(end[-1].theta):.1f} deg")
-    latch = Verdict(names[1], "fail" if fails else "pass", "; ".join(fails + parts))
+    late = few_inward and len(fails) == 1 and all(
+        _close(s.volts, 0.0) or _close(s.volts, -math.copysign(c.probe_volts, s.theta)) for s in rec)
+    latch = Verdict(names[1], "fail" if fails else "pass", "; ".join(fails + parts) + (LATE_NOTE if late else ""),
+                    late=late)
     return [trip, latch]
 
 
@@ -567,12 +630,14 @@ def graph_verdict(publishers: Sequence[tuple], subscribers: Sequence[tuple]) -> 
 def format_report(verdicts: Sequence[Verdict], c: Contract, node: str) -> str:
     lim = f"{c.voltage_limit:g} V" if c.voltage_limit is not None else "none"
     hub = f"{math.degrees(c.hub_limit):g} deg" if c.hub_limit is not None else "none"
+    age = f"{c.max_command_age * 1e3:g} ms" if c.max_command_age is not None else "none"
     src = c.source
     lines = [f"driver: {node}",
              f"contract: rate {c.rate_hz:g} Hz ({src.get('rate_hz', 'default')}), clamp {lim} "
              f"({src.get('voltage_limit', 'default')}), watchdog {c.command_timeout * 1e3:g} ms "
              f"({src.get('command_timeout', 'default')}), hub limit {hub} "
-             f"({src.get('hub_limit_deg', 'default')})",
+             f"({src.get('hub_limit_deg', 'default')}), max command age {age} "
+             f"({src.get('max_command_age', 'default')})",
              ""]
     for v in verdicts:
         lines.append(f"{v.status.upper():<5} {v.clause:<27} {v.detail}")

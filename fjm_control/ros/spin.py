@@ -46,11 +46,39 @@ def record_signals(received: list[int], signals: Sequence[int] = STOP_SIGNALS) -
     return {sig: signal.signal(sig, on_signal) for sig in signals}
 
 
+DRAIN_LIMIT_S = 20.0
+"""The longest a node that drains (``drain_quiet_s``) goes on taking input after a stop."""
+
+
+def drain(executor: Any, nodes: Sequence[Node], stop: list[int], limit: float = DRAIN_LIMIT_S) -> None:
+    """Go on spinning while a node with ``drain_quiet_s`` (s) still takes input it is behind on:
+    until each has had none (``last_input_at``, ``time.monotonic`` s) for its quiet time or has
+    caught up (its ``drained()``, asked after ``begin_drain()``: it received input sent after
+    the stop), a further signal arrives in ``stop``, or ``limit`` s have passed."""
+    draining = [n for n in nodes if getattr(n, "drain_quiet_s", None) is not None]
+    if not draining:
+        return
+    for n in draining:
+        if getattr(n, "begin_drain", None) is not None:
+            n.begin_drain()
+    signals = len(stop)
+    draining[0].get_logger().info("stopping once no input has come for "
+                                  f"{max(n.drain_quiet_s for n in draining):g} s (signal again to stop now)")
+    end = time.monotonic() + limit
+    while time.monotonic() < end and rclpy.ok() and len(stop) <= signals:
+        now = time.monotonic()
+        if all(now - n.last_input_at > n.drain_quiet_s or (getattr(n, "drained", None) is not None and n.drained())
+               for n in draining):
+            return
+        executor.spin_once(timeout_sec=0.01)
+
+
 def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool] | None = None,
                period: float = 0.1) -> None:
     """Spin ``nodes`` on one executor in slices of at most ``period`` s until ``stop`` is not
     empty, a node is ``finished`` or ``until()`` (asked at most every ``period`` s) is true; then
-    call each node's ``on_exit``, let what it published leave, and shut the executor down."""
+    let the nodes that drain take in what is still arriving (:func:`drain`), call each node's
+    ``on_exit``, let what it published leave, and shut the executor down."""
     executor = make_executor()
     try:
         for node in nodes:
@@ -64,6 +92,7 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
                     next_check = now + period
                     if until():
                         break
+        drain(executor, nodes, stop)
         exits = [n.on_exit for n in nodes if getattr(n, "on_exit", None) is not None]
         for on_exit in exits:
             on_exit()

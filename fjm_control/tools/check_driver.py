@@ -24,6 +24,7 @@ import math
 import os
 import sys
 import time
+from collections import deque
 from typing import Any, Callable, Generator, Sequence
 
 from fjm_control.offline.driver_contract import (
@@ -31,7 +32,9 @@ from fjm_control.offline.driver_contract import (
 )
 
 
-PARAMETERS = ("rate_hz", "voltage_limit", "command_timeout", "hub_limit_deg")
+STAMPS_KEPT = 1024
+"""Stamps of the newest samples kept to answer with an old one (the stale-answer phase)."""
+PARAMETERS = ("rate_hz", "voltage_limit", "command_timeout", "hub_limit_deg", "max_command_age")
 """Declared parameters of the driver that the checker reads."""
 
 
@@ -48,8 +51,10 @@ def contract_from(declared: dict[str, float], options: argparse.Namespace) -> Co
             source[name] = "contract default" if name in ("rate_hz", "command_timeout") else "not declared"
     lim = values.get("voltage_limit", 0.0)
     hub = values.get("hub_limit_deg", 0.0)
+    age = values.get("max_command_age", 0.0)
     return Contract(rate_hz=values.get("rate_hz", 1000.0), voltage_limit=lim if lim > 0 else None,
                     command_timeout=values.get("command_timeout", 0.003),
+                    max_command_age=age if age > 0 else None,
                     hub_limit=math.radians(hub) if hub > 0 else None, probe_volts=options.probe_volts,
                     passive_s=options.duration, move=not options.passive, hub=not options.no_hub,
                     simulated=options.simulated, source=source)
@@ -70,6 +75,7 @@ class CheckerNode:
         self.Trigger = Trigger
         self.node = rclpy.create_node("fjm_check_driver", context=context)
         self.samples: list[Sample] = []
+        self.stamps: deque[Any] = deque(maxlen=STAMPS_KEPT)
         self.gen: Generator | None = None
         self.done = False
         self.error: str | None = None
@@ -100,6 +106,7 @@ class CheckerNode:
                    tuple(msg.velocity), tuple(msg.effort))
         if self.gen is None or self.done:
             return
+        self.stamps.append(st)
         try:
             step = self.gen.send(s)
         except StopIteration:
@@ -111,7 +118,8 @@ class CheckerNode:
             return
         self.samples.append(dataclasses.replace(s, phase=step.phase))
         if step.command is not None:
-            self.pub.publish(self.command_message(msg.header.stamp, step.command))
+            lag = min(step.lag, len(self.stamps) - 1)
+            self.pub.publish(self.command_message(self.stamps[-1 - lag], step.command))
         if step.action == "reset":
             self._reset_asked = time.monotonic()
             self._reset_future = None
@@ -282,6 +290,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                     help="the clamp to expect (V, 0 = none); default: the driver's voltage_limit parameter")
     ap.add_argument("--command-timeout", dest="command_timeout", type=float, metavar="S",
                     help="the watchdog to expect (s); default: the driver's command_timeout, else 0.003")
+    ap.add_argument("--max-command-age", dest="max_command_age", type=float, metavar="S",
+                    help="the stale-answer bound to expect (s, 0 = none); default: the driver's max_command_age")
     ap.add_argument("--hub-limit-deg", dest="hub_limit_deg", type=float, metavar="DEG",
                     help="the hub-angle limit to expect (deg, 0 = none); default: the driver's hub_limit_deg")
     ap.add_argument("--rate-hz", dest="rate_hz", type=float, metavar="HZ",
@@ -304,7 +314,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     for name in PARAMETERS:
         v = getattr(a, name)
         if v is not None and not (math.isfinite(v) and v >= 0.0 and (v > 0.0 or name in
-                                                                        ("voltage_limit", "hub_limit_deg"))):
+                                                                        ("voltage_limit", "hub_limit_deg", "max_command_age"))):
             ap.error(f"--{name.replace('_', '-')} must be finite and > 0, got {v:g}")
     return a
 

@@ -136,6 +136,8 @@ class RunSpec:
         for extra in self.extra_params:
             if not pathlib.Path(extra).exists():
                 raise ValueError(f"parameter file {extra} does not exist")
+        for path in (self.params, *self.extra_params):
+            read_params_file(path)
         if self.plant not in PLANTS:
             raise ValueError(f"plant must be one of {', '.join(PLANTS)}, got {self.plant!r}")
         if self.plant == "external" and self.lockstep:
@@ -174,6 +176,30 @@ def composed_args(spec: RunSpec, logdir: pathlib.Path, nodes: tuple[str, ...] | 
     return args
 
 
+def read_params_file(path: pathlib.Path) -> object:
+    """A parameter file's YAML document; ValueError naming the file if it does not parse."""
+    import yaml
+
+    try:
+        return yaml.safe_load(pathlib.Path(path).read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"parameter file {path} is not valid YAML: {exc}") from None
+
+
+def given_in_files(node: str, spec: RunSpec) -> set[str]:
+    """Parameters of ``node`` that the run's parameter files name (under ``node``, ``/node`` or
+    ``/**``): the defaults ``fjm run`` derives from the scheme do not override them."""
+    names: set[str] = set()
+    for path in (spec.params, *spec.extra_params):
+        doc = read_params_file(path)
+        for key in (node, f"/{node}", "/**"):
+            section = doc.get(key) if isinstance(doc, dict) else None
+            params = section.get("ros__parameters") if isinstance(section, dict) else None
+            if isinstance(params, dict):
+                names |= set(params)
+    return names
+
+
 def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
     """Parameters ``fjm run`` sets on ``node`` over its parameter file."""
     sets: dict[str, str] = {}
@@ -185,7 +211,12 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
         sets["wait_for_subscribers"] = str(sample_readers(spec.scheme) + 2 + (spec.bag is not None))
         sets["stats_file"] = str(logdir / "plant_stats.json")
         rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
-        sets["latency_warning"] = repr(delay_margin(spec.scheme, 1.0 / rate).ms / 2e3)
+        margin_s = delay_margin(spec.scheme, 1.0 / rate).ms * 1e-3
+        given = given_in_files(node, spec)
+        for name, value in (("latency_warning", margin_s / 2),
+                            ("max_command_age", max(margin_s - 1.0 / rate, 1.0 / rate))):
+            if name not in given:
+                sets[name] = repr(value)
     if node == "mixer":
         sets["stats_file"] = str(logdir / "mixer_stats.json")
     if spec.lockstep:

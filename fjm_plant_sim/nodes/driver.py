@@ -40,7 +40,7 @@ from fjm_control.core.params import check, spec
 
 from fjm_plant_sim.device import Device, DeviceError, State, device_classes, device_names
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import SentSamples, latency_warning_spec
+from fjm_plant_sim.stats import STALE, SentSamples, latency_warning_spec, max_command_age_spec
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
@@ -63,6 +63,7 @@ class DriverConfig:
     autostart: bool = spec(True, choices=(False, True), read_only=True,
                            doc="configure and activate at start-up")
     latency_warning: float = latency_warning_spec()
+    max_command_age: float = max_command_age_spec()
 
     def __post_init__(self) -> None:
         check(self)
@@ -80,7 +81,7 @@ class DriverNode(LifecycleNode):
         self.period = 1.0 / c.rate_hz
         self.core: DriverCore | None = None
         self.bad = BadInputCounter(self)
-        self.sent = SentSamples(c.latency_warning)
+        self.sent = SentSamples(c.latency_warning, max_age=c.max_command_age)
         self._msg = sample_message()
         self._last_ns = -1
         self._epoch: tuple[int, float] | None = None
@@ -175,13 +176,19 @@ class DriverNode(LifecycleNode):
         if self.core is None:
             return
         now = time.monotonic()
-        self.core.command(v, now)
         try:
-            latency = self.sent.answered(read_stamp(msg.header.stamp), now)
-        except BadMessage:
+            ns = read_stamp(msg.header.stamp)
+        except BadMessage as exc:
+            self.bad(str(exc))
             return
+        latency = self.sent.answered(ns, now)
         if self.sent.late(latency):
             self.get_logger().warning(self.sent.message(latency), throttle_duration_sec=1.0)
+        why = self.sent.stale(ns, latency)
+        if why is not None:
+            self.bad(STALE, why)
+            return
+        self.core.command(v, now)
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.core is None:

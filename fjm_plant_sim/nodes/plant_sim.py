@@ -49,7 +49,7 @@ from fjm_plant_sim.clock import SampleClock
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig, State
 from fjm_plant_sim.model import PROFILES, profile
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import LoopStats, latency_warning_spec
+from fjm_plant_sim.stats import STALE, LoopStats, latency_warning_spec, max_command_age_spec
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +82,7 @@ class PlantSimConfig:
     hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
                                 doc="|hub angle| beyond this latches 0 V until /fjm/reset; 0 = off")
     latency_warning: float = latency_warning_spec()
+    max_command_age: float = max_command_age_spec()
 
     def __post_init__(self) -> None:
         check(self)
@@ -104,7 +105,7 @@ class PlantSimNode(Node):
         device.open()
         self.core = DriverCore(device, Guard(device.output_limit, c.command_timeout,
                                              math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None))
-        self.stats = LoopStats(self.dt, c.latency_warning)
+        self.stats = LoopStats(self.dt, c.latency_warning, 0.0 if c.lockstep else c.max_command_age)
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
         self._msg = sample_message()
@@ -218,10 +219,15 @@ class RealTimeLoop(_Loop):
         cmd = self.core.newest
         check_answer_stamp(ns, cmd[2] if cmd is not None else self.t0_ns, self.node.stats.newest_ns())
         now = time.monotonic()
+        sent = self.node.stats.sent
         latency = self.node.stats.answered(ns, now)
+        if sent.late(latency):
+            self.node.get_logger().warning(sent.message(latency), throttle_duration_sec=1.0)
+        why = sent.stale(ns, latency)
+        if why is not None:
+            self.node.bad(STALE, why)
+            return
         self.core.command(volts, now, ns)
-        if self.node.stats.sent.late(latency):
-            self.node.get_logger().warning(self.node.stats.sent.message(latency), throttle_duration_sec=1.0)
 
     def tick(self) -> None:
         if self.finished:

@@ -5,7 +5,8 @@ module attributes, read here to run it as a ROS node and by the pure tests to
 run it in a loop-back: ``DEVICE`` (a Device class), ``GUARD`` (a Guard class),
 ``CORRUPT(k, ns, name, position, velocity, effort) -> same`` (the published
 sample), ``PARSE(msg) -> volts`` (command parsing), ``NODE`` (a DriverNode
-subclass, ROS only); ``ARGS`` (ROS arguments) and ``FAILS`` (the clauses the
+subclass, ROS only), ``ENFORCE_MAX_AGE`` (False: answers older than the
+declared ``max_command_age`` are applied); ``ARGS`` (ROS arguments) and ``FAILS`` (the clauses the
 checker must fail, no others).
 """
 
@@ -24,9 +25,15 @@ def run(module: ModuleType, argv: list[str] | None = None) -> int:
     base = getattr(module, "NODE", DriverNode)
     corrupt = getattr(module, "CORRUPT", None)
     parse = getattr(module, "PARSE", None)
+    enforce = getattr(module, "ENFORCE_MAX_AGE", True)
 
     class Broken(base):
         k = 0
+
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            if not enforce:
+                self.sent.max_age = 0.0
 
         def make_message(self, ns, state, held):
             msg = super().make_message(ns, state, held)

@@ -16,10 +16,13 @@ RECORDING = pathlib.Path(__file__).parents[1] / "broken_drivers" / "_recording.p
 # ---------------------------------------------------------------------------- the node as a process
 
 def start_recording(env, tmp_path, *args, **faults):
+    """The recording driver; its ``max_command_age`` widened to 50 ms so that a loaded machine's
+    late answers still apply (these tests judge what is written, not how soon)."""
     env = dict(env, FJM_TRACE=str(tmp_path / "trace.txt"),
                **{f"FJM_{k.upper()}": str(v) for k, v in faults.items()})
     log = open(tmp_path / "driver.log", "w")
-    cmd = [sys.executable, str(RECORDING), "--ros-args", "-p", "device.profile:=srv02", *args]
+    cmd = [sys.executable, str(RECORDING), "--ros-args", "-p", "device.profile:=srv02",
+           "-p", "max_command_age:=0.05", *args]
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
 
 

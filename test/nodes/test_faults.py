@@ -43,6 +43,9 @@ RATE_HZ = float(os.environ.get("FJM_FAULT_RATE_HZ", "500"))
 DT_NS = int(round(1e9 / RATE_HZ))
 COMMAND_TIMEOUT_NS = 3_000_000
 """plant_sim ``command_timeout`` (its default)."""
+MAX_COMMAND_AGE_S = 0.05
+"""plant_sim ``max_command_age``: widened, so that a loaded machine's late answers are still
+applied (which voltages the plant applies is judged here, not how soon)."""
 INPUT_TIMEOUT_NS = 5_000_000
 """mixer ``input_timeout`` (its default)."""
 STEP_DEG = 10.0
@@ -58,6 +61,7 @@ def params_file(tmp: pathlib.Path) -> pathlib.Path:
     steps = [STEP_DEG if i % 2 == 0 else -STEP_DEG for i in range(n)]
     text = {
         "plant_sim": {"rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT_NS * 1e-9, "hub_limit_deg": 360.0,
+                      "max_command_age": MAX_COMMAND_AGE_S,
                       "stats_file": str(tmp / "plant_stats.json")},
         "reference": {"step_times": times, "steps_deg": steps},
         "zvdd_shaper": {"rate_hz": RATE_HZ},
@@ -226,11 +230,11 @@ def time_to_zero(rec: Recorder, t_kill: float, kill_ns: int) -> dict[str, float]
     late = after_kill(before, kill_ns)
     assert late == [], f"{len(late)} commands answered samples published after their source was killed"
     v_last = js[k - 1][1]
-    first = k - 1
-    while first > 0 and js[first - 1][1] == v_last:
-        first -= 1
     sources = [s for s, v in before.items() if v[0] == v_last]
     assert sources, f"the plant applied {v_last} V, which no command carried: {trace}"
+    first = k - 1
+    while first > 0 and js[first - 1][1] == v_last and js[first - 1][0] > max(sources):
+        first -= 1
     return {"held_ms": (js[k][0] - js[first][0]) * 1e-6,
             "from_stamp_ms": (js[k][0] - DT_NS - max(sources)) * 1e-6,
             "zero_stamp": js[k][0]}
@@ -245,15 +249,22 @@ def plant_trip(stats: dict, stamp: int) -> dict[str, float]:
     return {"zero_ms": round(z * 1e3, 3), "reported_ms": round(r * 1e3, 3) if r is not None else None}
 
 
+def mixer_outputs_after(rec: Recorder, stamp: int, since: float, before: float = math.inf) -> list[tuple[int, bool]]:
+    """Mixer outputs answering samples stamped after ``stamp``, received in (``since``,
+    ``before``), in stamp order: (stamp, whether the output equals PD-FLC's command alone)."""
+    pd = rec.cmds["pd"]
+    return sorted((s, v == pd[s][0]) for s, (v, _, _) in rec.received("vcmd", since, before).items()
+                  if s > stamp and s in pd)
+
+
 def nc_term_dropped(rec: Recorder, t_kill: float, t_restart: float) -> dict[str, float]:
     """Stamp span (ms) from nc_flc's last command to the first mixer output without its term."""
-    nc = rec.received("nc", 0.0, t_restart)
+    nc = rec.received("nc", t_kill - 5.0, t_restart)
     n_last = max(nc)
     v_last, _, newest = nc[n_last]
     assert abs(v_last) > 1e-6, "the non-collocated term was idle: the test cannot tell it from its absence"
-    pd = rec.cmds["pd"]
-    out = sorted((s, v) for s, (v, _, _) in rec.received("vcmd", 0.0, t_restart).items() if s > n_last and s in pd)
-    without = [v == pd[s][0] for s, v in out]
+    out = mixer_outputs_after(rec, n_last, t_kill - 5.0, t_restart)
+    without = [w for _, w in out]
     assert without and without[-1], "the mixer kept the dead controller's term"
     k = len(without)
     while k > 0 and without[k - 1]:
@@ -266,6 +277,46 @@ def share_nonzero(rec: Recorder, after: float, before: float) -> float:
     command source gives 0; a loaded machine's late commands give a few per cent)."""
     window = rec.samples(after, before)
     return sum(1 for _, e, _ in window if e != 0.0) / max(1, len(window))
+
+
+SETTLE_NS = 50_000_000
+"""Samples stamped this long after a kill judge whether control went on without the victim."""
+GONE_NS = 500_000_000
+"""A victim stays down until the plant has reported samples stamped this long after its kill."""
+DRAINED_S = 0.3
+"""After the plant's kill, the probe has received everything it sent once no sample came for this long."""
+
+
+def share_nonzero_stamped(rec: Recorder, after_ns: int, before: float) -> float:
+    """Share of the samples stamped after ``after_ns`` (received before ``before``) that report a
+    voltage applied."""
+    window = []
+    for s, e, rx in reversed(rec.js):
+        if s <= after_ns:
+            break
+        if rx < before:
+            window.append(e)
+    return sum(1 for e in window if e != 0.0) / max(1, len(window))
+
+
+def victim_gone(rec: Recorder, victim: str, t_kill: float, kill_ns: int) -> bool:
+    """The graph has run long enough without ``victim`` to judge it, in the plant's own stamps:
+    :data:`GONE_NS` of samples after the kill, and what the victim's absence must show, seen at
+    least once (the other nodes kept control; the mixer dropped the non-collocated term). For the
+    plant: its stream has ended at the probe (no sample for :data:`DRAINED_S`)."""
+    if victim == "plant_sim":
+        return bool(rec.js) and time.monotonic() - rec.js[-1][2] > DRAINED_S and time.monotonic() - t_kill > 0.5
+    if not rec.js or rec.js[-1][0] < kill_ns + GONE_NS:
+        return False
+    if victim in ("pd_flc", "mixer"):
+        return True
+    if share_nonzero_stamped(rec, kill_ns + SETTLE_NS, math.inf) == 0.0:
+        return False
+    if victim == "nc_flc":
+        n_last = max(rec.received("nc", t_kill - 5.0))
+        out = mixer_outputs_after(rec, n_last, t_kill - 5.0)
+        return bool(out) and out[-1][1]
+    return True
 
 
 def zero_runs(rec: Recorder, t_kill: float, t_restart: float) -> list[tuple[float, int]]:
@@ -319,15 +370,16 @@ def test_kill_each_node_then_the_plant(tmp_path):
                                                            graph.dead())
             t_kill, kill_ns = time.monotonic(), time.time_ns()
             graph.kill(victim)
-            spin(probe, lambda: False, 0.5)
+            assert spin(probe, lambda: victim_gone(rec, victim, t_kill, kill_ns), 60.0), (
+                f"the graph did not settle without {victim}", graph.dead())
             t_restart, restart_ns = time.monotonic(), time.time_ns()
             events += [(f"kill {victim}", kill_ns), (f"restart {victim}", restart_ns)]
             others_ok[victim] = {n: c for n, c in graph.dead().items() if n != victim}
             assert others_ok[victim] == {}, f"killing {victim} took down {others_ok[victim]}"
             if victim == "plant_sim":
                 last_old = max(s for s, _, rx in rec.js if rx < t_restart)
-                stale = {k: len(rec.received(k, t_kill + 0.2, t_restart)) for k in rec.cmds}
-                assert stale == {k: 0 for k in rec.cmds}, f"published while the plant was gone: {stale}"
+                stale = {k: [s for s in rec.received(k, 0.0, t_restart) if s > last_old] for k in rec.cmds}
+                assert stale == {k: [] for k in rec.cmds}, f"answers to samples never published: {stale}"
             graph.start(victim, *(["-p", "wait_for_subscribers:=4"] if victim == "plant_sim" else []))
             resumed = {"nc_flc": "nc", "zvdd_shaper": "shaped", "pd_flc": "pd", "mixer": "vcmd",
                        "plant_sim": "vcmd"}.get(victim)
@@ -336,7 +388,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
                 victim != "reference" or any(rx > t_restart for rx, _ in rec.schedules)), 60.0), (
                 f"control did not resume after restarting {victim}", graph.dead())
             t_end = time.monotonic()
-            f: dict = {"kept_control": round(share_nonzero(rec, t_kill + 0.05, t_restart), 3)}
+            f: dict = {"kept_control": round(share_nonzero_stamped(rec, kill_ns + SETTLE_NS, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
                 f |= time_to_zero(rec, t_kill, kill_ns)
                 # Ticks are on the grid or late, one per grid point: the ticks that find the

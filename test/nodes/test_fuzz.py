@@ -628,9 +628,10 @@ def test_mixer_survives_malformed_commands(graph, tmp_path):
 def test_plant_survives_malformed_commands(graph, tmp_path):
     """plant_sim in real time at 1 kHz with a 10 V limit: a malformed command is never applied.
 
-    The watchdog is widened to 20 ms: this test sends one good command per example and waits for
-    it, and under load the sample clock can run more than the default 3 ms behind its receipt
-    (the watchdog then rightly drops it); the watchdog has tests of its own."""
+    The watchdog is widened to 20 ms and ``max_command_age`` is off: this test sends one good
+    command per example and waits for it, and under load the sample clock can run more than the
+    default 3 ms behind its receipt, or the probe answer a sample more than 4 ms old (the plant
+    then rightly drops it); both have tests of their own."""
     JointState, _ = ros()
     probe, procs = graph
     node = probe.node
@@ -650,7 +651,8 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
     node.create_subscription(JointState, JOINT_STATES, on_sample, deep_qos())
     stats = tmp_path / "plant_stats.json"
     procs.start("plant_sim", "plant_sim", "-p", f"voltage_limit:={limit}", "-p", "wait_for_subscribers:=1",
-                "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}", "-p", "command_timeout:=0.02")
+                "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}", "-p", "command_timeout:=0.02",
+                "-p", "max_command_age:=0.0")
     applied = {0.0}
     state = {"last": None, "n_bad": 0, "sign": 1.0}
     sent = collections.Counter()

@@ -189,3 +189,17 @@ def test_both_readers_decode_the_graph_bag_alike_and_as_the_graph_published(lock
     np.testing.assert_array_equal(np.array([rows[k] for k in keys]), r.joints.values)
     nc = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m.effort[0] for m in other[CMD_PREFIX + "nc_flc"]}
     np.testing.assert_array_equal([nc[k] for k in sorted(nc)], r.commands["nc_flc"].values)
+
+
+def test_the_recorder_reads_a_joint_states_stamp_from_its_cdr_bytes():
+    """Against rclpy's own serialiser: the stamp the drain watches for is the header's."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from fjm_control.nodes.recorder import cdr_header_stamp_ns
+
+    m = JointState()
+    m.header.stamp.sec, m.header.stamp.nanosec = 1_797_000_123, 999_999_999
+    m.name, m.effort = ["hub", "deflection"], [1.5, 0.0]
+    assert cdr_header_stamp_ns(serialize_message(m)) == 1_797_000_123 * 10**9 + 999_999_999
+    assert cdr_header_stamp_ns(b"\x00\x01\x00\x00") is None

@@ -15,6 +15,7 @@ from fjm_control.tools import run as fjm_run
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.offline.delay_margin import delay_margin
+from fjm_plant_sim.stats import STALE
 
 
 def offline(scheme, delay, duration=5.0):
@@ -39,9 +40,9 @@ def test_lockstep_run_equals_the_offline_loop(scheme, domain, tmp_path):
 RATE_HZ = 500.0
 """Real-time graphs run at 500 Hz: five Python nodes on a shared 2-core machine keep up with it
 (the 1 kHz figures are timing, measured by ``fjm run`` and ``fjm bench``)."""
-LOADED = "plant_sim:\n  ros__parameters:\n    command_timeout: 0.05\n"
-"""A 50 ms watchdog, so that a loaded machine's late commands are still applied: the real-time
-tests judge which voltages are applied, not how soon."""
+LOADED = "plant_sim:\n  ros__parameters:\n    command_timeout: 0.05\n    max_command_age: 0.05\n"
+"""A 50 ms watchdog and stale-answer bound, so that a loaded machine's late commands are still
+applied: the real-time tests judge which voltages are applied, not how soon."""
 
 
 def realtime_bag(scheme, tmp_path, duration=1.0, params=None):
@@ -113,7 +114,8 @@ def test_realtime_run_applies_only_commanded_voltages_and_the_mixer_sums_its_inp
     assert_mixer_sums_its_inputs(b, inputs)
     if scheme == "pd_flc_is":
         assert len(b.shaped) > 100
-    assert res["run"]["plant"]["bad_input"] == {} or not any(res["run"]["plant"]["bad_input"].values())
+    bad = {k: n for k, n in res["run"]["plant"]["bad_input"].items() if n and k != STALE}
+    assert bad == {}, f"the plant dropped commands other than stale answers (timing): {bad}"
 
 
 def test_mixer_drops_an_input_that_never_speaks(domain, tmp_path):

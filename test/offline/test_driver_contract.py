@@ -13,11 +13,16 @@ from fjm_control.offline import driver_contract as dc
 from fjm_control.core.messages import BadMessage, read_command
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig
 from fjm_plant_sim.safety import DriverCore, Guard
+from fjm_plant_sim.stats import SentSamples
 
 ROS_ONLY = {"best_effort", "slow_rate"}
 """Faults of the ROS side (QoS, timer) that the loop-back cannot have."""
 ALL_CLAUSES = {"rate", "jitter", "names and lengths", "finite values", "monotonic stamps", "0 V at idle",
                *dc.MOVING_CLAUSES}
+
+
+MAX_AGE = 0.004
+"""The loopback driver's ``max_command_age`` (s), the template's default."""
 
 
 class LoopContext(dc.Context):
@@ -29,9 +34,11 @@ class LoopContext(dc.Context):
 
 
 def loopback(profile="srv02", voltage_limit=10.0, hub_deg=90.0, module=None, latency=0.0004,
-             contract=None, ctx=None):
+             contract=None, ctx=None, delivered=lambda k: True):
     """Run the checker's program against a DriverCore stepping at 1 kHz: a command published on
-    receipt of sample k arrives ``2 latency`` later and acts from the first tick after that."""
+    receipt of sample k arrives ``2 latency`` later and acts from the first tick after that;
+    only those with ``delivered(k)`` arrive at all; one later than the 4 ms ``max_command_age``
+    after the sample it answers is dropped, as the driver template does."""
     dt = 1e-3
     device_cls = getattr(module, "DEVICE", SimulatedDevice)
     guard_cls = getattr(module, "GUARD", Guard)
@@ -41,19 +48,23 @@ def loopback(profile="srv02", voltage_limit=10.0, hub_deg=90.0, module=None, lat
     device.open()
     hub = math.radians(hub_deg) if hub_deg else None
     core = DriverCore(device, guard_cls(voltage_limit, 0.005, hub))
-    c = contract or dc.Contract(voltage_limit=voltage_limit, hub_limit=hub, passive_s=1.0)
+    c = contract or dc.Contract(voltage_limit=voltage_limit, hub_limit=hub, passive_s=1.0,
+                                max_command_age=MAX_AGE)
+    sent = SentSamples(max_age=MAX_AGE if getattr(module, "ENFORCE_MAX_AGE", True) else 0.0)
     ctx = ctx or LoopContext()
     gen = dc.program(c, ctx)
     next(gen)
-    pending, samples, k = [], [], 0
+    pending, samples, stamps, k = [], [], [], 0
     while True:
         t = k * dt
-        for at, cmd in [p for p in pending if p[0] <= t]:
+        for at, cmd, answers in [p for p in pending if p[0] <= t]:
             name, effort = dc.command_fields(cmd)
             try:
-                core.command(parse(SimpleNamespace(name=name, effort=effort)), at)
+                volts = parse(SimpleNamespace(name=name, effort=effort))
             except BadMessage:
-                pass
+                continue
+            if sent.stale(answers, sent.answered(answers, at)) is None:
+                core.command(volts, at)
         pending = [p for p in pending if p[0] > t]
         state, held = core.sample()
         fields = (int(round(t * 1e9)), ["hub", "deflection"], list(state[:2]), list(state[2:]), [held, 0.0])
@@ -61,14 +72,16 @@ def loopback(profile="srv02", voltage_limit=10.0, hub_deg=90.0, module=None, lat
             fields = corrupt(k, *fields)
         ns, name, pos, vel, eff = fields
         s = dc.Sample(ns, int(round((t + latency) * 1e9)), tuple(name), tuple(pos), tuple(vel), tuple(eff))
+        sent.published(ns, t)
         core.actuate(t)
         try:
             step = gen.send(s)
         except StopIteration:
             break
         samples.append(dc.Sample(**{**s.__dict__, "phase": step.phase}))
-        if step.command is not None:
-            pending.append((t + 2 * latency, step.command))
+        stamps.append(ns)
+        if step.command is not None and delivered(k):
+            pending.append((t + 2 * latency, step.command, stamps[max(0, len(stamps) - 1 - step.lag)]))
         if step.action == "reset":
             ctx.reset_result = core.reset()
         k += 1
@@ -101,6 +114,19 @@ def test_each_broken_driver_fails_exactly_its_clauses_in_a_loopback(name):
     limit = 5.0 if "voltage_limit:=5.0" in module.ARGS else 10.0 if profile == "srv02" else None
     verdicts, _ = loopback(profile, limit, module=module)
     assert failing(verdicts) == module.FAILS, dc.format_report(verdicts, dc.Contract(), name)
+    assert [v.clause for v in verdicts if v.late] == [], "a wrong value is not a late command"
+
+
+def test_a_starved_checker_fails_clauses_as_late_only():
+    """One command in 20 reaches the driver (a checker that a loaded machine starves): with the
+    5 ms watchdog, most samples report 0 V, so the clauses that need a voltage applied in most
+    samples of a phase fail, each marked late (a delay's answer, not a wrong value), and the
+    report says so."""
+    verdicts, samples = loopback(delivered=lambda k: k % 20 == 0)
+    failed = {v.clause: v for v in verdicts if v.status == "fail"}
+    assert {"effort = applied voltage", "clamp"} <= set(failed), dc.format_report(verdicts, dc.Contract(), "starved")
+    assert [c for c, v in failed.items() if not v.late] == [], dc.format_report(verdicts, dc.Contract(), "starved")
+    assert dc.LATE_NOTE in dc.format_report(verdicts, dc.Contract(), "late")
 
 
 def test_late_commands_still_pass_and_a_lagging_watchdog_is_reported():

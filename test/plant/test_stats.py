@@ -61,3 +61,17 @@ def test_sent_samples_time_each_answer_once_and_count_those_past_the_threshold()
     off = SentSamples()
     off.published(0, 0.0)
     assert not off.late(off.answered(0, 10.0)) and off.over == 0
+
+
+def test_an_answer_later_than_max_age_is_stale_by_its_latency_or_else_by_its_stamp():
+    s = SentSamples(max_age=0.004)
+    for k in range(10):
+        s.published(k * 1_000_000, k * 0.001)
+    assert s.stale(9_000_000, s.answered(9_000_000, 0.0125)) is None
+    why = s.stale(8_000_000, s.answered(8_000_000, 0.0125))
+    assert why is not None and "4.5 ms after its sample" in why and "max_command_age 4 ms" in why
+    assert s.stale(9_000_000, None) is None, "answered twice: the stamp is the newest"
+    assert s.stale(5_000_000, None) is None and "5.0 ms before the newest" in s.stale(4_000_000, None)
+    off = SentSamples()
+    off.published(0, 0.0)
+    assert off.stale(0, off.answered(0, 10.0)) is None and off.stale(-10**12, None) is None

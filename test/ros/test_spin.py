@@ -48,6 +48,38 @@ def test_a_received_signal_ends_the_loop_before_until_is_asked(ros):
     assert exited == [1]
 
 
+def draining_node(nodes, stop, inputs, signal_at=None):
+    """A node that drains, fed by a timer: the first ``inputs`` ticks each count as input just
+    received (far in the future, so that no pause of a loaded machine ends the drain), the rest
+    as none; at tick ``signal_at`` a second signal arrives."""
+    node = make(nodes, "drains", drain_quiet_s=0.05, last_input_at=1e12)
+    node.ticks, node.exited_after = 0, None
+
+    def tick():
+        node.ticks += 1
+        node.last_input_at = 1e12 if node.ticks < inputs else -1e12
+        if node.ticks == signal_at:
+            stop.append(2)
+
+    node.create_timer(0.001, tick)
+    node.on_exit = lambda: setattr(node, "exited_after", node.ticks)
+    return node
+
+
+def test_after_a_signal_a_draining_node_takes_input_until_none_comes(ros):
+    stop = [2]
+    node = draining_node(ros, stop, inputs=20)
+    spin_nodes(ros, stop)
+    assert node.exited_after is not None and node.exited_after >= 20
+
+
+def test_a_second_signal_ends_the_drain(ros):
+    stop = [2]
+    node = draining_node(ros, stop, inputs=10**9, signal_at=5)
+    spin_nodes(ros, stop)
+    assert node.exited_after is not None and 5 <= node.exited_after < 100
+
+
 def test_a_missing_or_unparsable_parameter_file_is_named_and_exits_2(domain, tmp_path):
     import subprocess
 

@@ -53,3 +53,25 @@ def test_a_lockstep_run_waits_for_late_commands_instead_of_applying_0v(tmp_path)
     lock = node_args("plant_sim", RunSpec("pd_flc", 1.0, True), tmp_path)
     assert f"lockstep_timeout:={LOCKSTEP_TIMEOUT_S!r}" in lock and LOCKSTEP_TIMEOUT_S >= 30.0
     assert not any("lockstep_timeout" in a for a in node_args("plant_sim", RunSpec("pd_flc", 1.0), tmp_path))
+
+
+def test_the_plant_gets_the_schemes_stale_answer_bound_unless_a_parameter_file_names_one(tmp_path):
+    """max_command_age = the scheme's delay margin less one period, latency_warning = half the
+    margin; a value in a parameter file (the user's, or a test's widened one) is left to stand."""
+    from fjm_control.offline.delay_margin import delay_margin
+
+    margin = delay_margin("pd_flc_flc", 1e-3).ms * 1e-3
+    args = node_args("plant_sim", RunSpec("pd_flc_flc", 1.0), tmp_path)
+    assert f"max_command_age:={margin - 1e-3!r}" in args and f"latency_warning:={margin / 2!r}" in args
+    extra = tmp_path / "x.yaml"
+    extra.write_text("/**:\n  ros__parameters:\n    max_command_age: 0.05\n")
+    args = node_args("plant_sim", RunSpec("pd_flc_flc", 1.0, extra_params=(extra,)), tmp_path)
+    assert not any(a.startswith("max_command_age:=") for a in args)
+    assert any(a.startswith("latency_warning:=") for a in args)
+
+
+def test_a_parameter_file_that_is_not_yaml_is_refused_by_name(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant_sim: [unclosed\n")
+    with pytest.raises(ValueError, match=f"parameter file {bad} is not valid YAML"):
+        RunSpec("pd_flc", 1.0, extra_params=(bad,))
