@@ -1,6 +1,7 @@
 """Exit 0 once the plant has reported N samples with a voltage applied (``effort[0] != 0``),
 1 after TIMEOUT s of wall time without; run as a process on the environment's domain:
-``python driven_probe.py N TIMEOUT``. UDP only, so it opens no shared-memory segment."""
+``python driven_probe.py N TIMEOUT``. UDP on loopback only (``fjm run --transport udp``'s
+profile), so it opens no shared-memory segment."""
 
 from __future__ import annotations
 
@@ -8,7 +9,10 @@ import os
 import sys
 import time
 
-os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+from fjm_control.tools.run import ros_env
+
+os.environ.update({k: v for k, v in ros_env("udp").items()
+                   if k in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")})
 
 
 def main(n: int, timeout: float) -> int:

@@ -55,9 +55,10 @@ burst at start-up and then every 3 s, so a pair of nodes that missed each other'
 start on two cores) matches within 3 s: the step waits until the whole graph is connected."""
 
 
-def config_file(scheme: str) -> pathlib.Path:
-    """The scheme's parameter file: the source tree's ``config/`` or the installed share dir."""
-    here = pathlib.Path(__file__).resolve().parents[2] / "config" / f"{scheme}.yaml"
+def config_file(scheme: str, suffix: str = ".yaml") -> pathlib.Path:
+    """The scheme's parameter file (or ``config/<scheme><suffix>``): the source tree's
+    ``config/`` or the installed share dir."""
+    here = pathlib.Path(__file__).resolve().parents[2] / "config" / f"{scheme}{suffix}"
     if here.exists():
         return here
     shares = [pathlib.Path(sys.prefix) / "share" / "fjm_control"]
@@ -71,7 +72,7 @@ def config_file(scheme: str) -> pathlib.Path:
     except ImportError:
         pass
     for share in shares:
-        path = share / "config" / f"{scheme}.yaml"
+        path = share / "config" / f"{scheme}{suffix}"
         if path.exists():
             return path
     raise FileNotFoundError(f"no parameter file for scheme {scheme!r} (looked at {here} and in "
@@ -321,19 +322,26 @@ def stop_all(procs: dict[str, subprocess.Popen], grace: float = 5.0) -> dict[str
     return {n: p.wait() for n, p in procs.items()}
 
 
-TRANSPORT_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
-TRANSPORTS = {"udp": "UDPv4", "shm": "DEFAULT"}
-"""``--transport``: Fast DDS builtin transports (``shm`` is Fast DDS's own default,
-shared memory plus UDP; ``udp`` is UDP alone, on loopback here). Without the option a node keeps
-whatever the environment says (docs/hardware.md, section 6)."""
+TRANSPORTS = ("udp", "shm")
+"""``--transport``: ``shm`` is Fast DDS's own default under localhost discovery (shared memory
+plus UDP); ``udp`` is UDPv4 on loopback alone, through the profile :data:`UDP_PROFILE`. Without
+the option a node keeps whatever the environment says (docs/hardware.md, section 6)."""
+UDP_PROFILE = "fastdds_udp_loopback"
+"""``config/fastdds_udp_loopback.xml``. It needs ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``:
+under ``LOCALHOST`` rmw_fastrtps replaces the transports with its own shared memory and UDP
+(and ignores ``FASTDDS_BUILTIN_TRANSPORTS``), which is what ``--transport udp`` did before."""
 
 
 def ros_env(transport: str | None = None) -> dict[str, str]:
     """The environment of every node: localhost discovery, a private domain, and the transport
     (``transport`` from :data:`TRANSPORTS`; None keeps the caller's environment)."""
     env = dict(os.environ)
-    if transport is not None:
-        env[TRANSPORT_ENV] = TRANSPORTS[transport]
+    if transport == "udp":
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(UDP_PROFILE, ".xml"))
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    elif transport == "shm":
+        env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     env.setdefault("PYTHONUNBUFFERED", "1")
@@ -350,7 +358,9 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     env = ros_env(spec.transport)
     env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
-                                           TRANSPORT_ENV) if k in env})
+                                           "FASTDDS_DEFAULT_PROFILES_FILE") if k in env})
+    if spec.transport == "shm":
+        os.environ.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
     rec = Recording()
     procs: dict[str, subprocess.Popen] = {}
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
@@ -517,8 +527,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--realtime", action="store_true",
                     help="ask for SCHED_FIFO and locked memory in every node (warns where refused)")
     ap.add_argument("--transport", choices=tuple(TRANSPORTS), default=None,
-                    help="Fast DDS transport: shm (Fast DDS's default: shared memory + UDP) or udp (UDP only); "
-                         "default: the environment's (FASTDDS_BUILTIN_TRANSPORTS)")
+                    help="Fast DDS transport: shm (Fast DDS's default: shared memory + UDP) or udp (UDP on "
+                         "loopback only, config/fastdds_udp_loopback.xml); default: the environment's")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print

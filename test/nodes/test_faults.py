@@ -553,3 +553,35 @@ def test_a_restarted_shaper_carries_on_from_the_current_reference(tmp_path, monk
         node.destroy_node()
     finally:
         rclpy.shutdown()
+
+
+def test_fjm_run_over_udp_opens_no_shared_memory(tmp_path):
+    """``--transport udp``: every node of the run (and ``fjm run``'s own recorder) talks UDP on
+    loopback only, so none of them holds a Fast DDS shared-memory segment at any point of a
+    lock-step run (watched every 50 ms from the first node on); the run still completes."""
+    env = env_for(private_domain(), tmp_path)
+    out = tmp_path / "run"
+    run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc", "--lockstep", "--duration", "2",
+                            "--transport", "udp", "--out", str(out), "--json"],
+                           env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    held: set[str] = set()
+    seen: set[int] = set()
+    try:
+        while run.poll() is None:
+            try:
+                procs = [psutil.Process(run.pid), *psutil.Process(run.pid).children(recursive=True)]
+            except psutil.NoSuchProcess:
+                break
+            seen |= {p.pid for p in procs}
+            for p in procs:
+                held |= shm_owned(p.pid)
+            time.sleep(0.05)
+        stdout, stderr = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 0, stderr[-3000:]
+    assert len(seen) >= 4, f"watched only {len(seen)} processes"
+    assert held == set(), held
+    assert json.loads(stdout)["run"]["samples"] > 1000
