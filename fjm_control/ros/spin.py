@@ -73,12 +73,31 @@ def drain(executor: Any, nodes: Sequence[Node], stop: list[int], limit: float = 
         executor.spin_once(timeout_sec=0.01)
 
 
+def wait_for_acks(nodes: Sequence[Any]) -> bool:
+    """Wait until every reliable reader has acknowledged what the publishers of the nodes with
+    an ``ack_wait_s`` (s) sent, that long in all: a writer that exits at once takes with it the
+    samples a lagging reader has yet to receive again (the last samples of a lock-step run, which
+    a loaded recorder had dropped); a dead reader costs the whole wait. True if all were
+    acknowledged."""
+    from rclpy.duration import Duration
+
+    waiting = [n for n in nodes if getattr(n, "ack_wait_s", None) is not None]
+    end = time.monotonic() + max((n.ack_wait_s for n in waiting), default=0.0)
+    ok = True
+    for node in waiting:
+        for pub in node.publishers:
+            left = max(0.0, end - time.monotonic())
+            ok = bool(pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))) and ok
+    return ok
+
+
 def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool] | None = None,
                period: float = 0.1) -> None:
     """Spin ``nodes`` on one executor in slices of at most ``period`` s until ``stop`` is not
     empty, a node is ``finished`` or ``until()`` (asked at most every ``period`` s) is true; then
     let the nodes that drain take in what is still arriving (:func:`drain`), call each node's
-    ``on_exit``, let what it published leave, and shut the executor down."""
+    ``on_exit``, wait for its readers to acknowledge what it published (:func:`wait_for_acks`),
+    and shut the executor down."""
     executor = make_executor()
     try:
         for node in nodes:
@@ -99,6 +118,7 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
         if exits:
             for _ in range(3):
                 executor.spin_once(timeout_sec=0.01)
+        wait_for_acks(nodes)
     finally:
         executor.shutdown()
 

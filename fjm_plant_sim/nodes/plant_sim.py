@@ -88,6 +88,11 @@ class PlantSimConfig:
         check(self)
 
 
+ACK_WAIT_S = 2.0
+"""At exit the plant waits up to this long (s) for its reliable readers (a recorder) to
+acknowledge its samples (``fjm_control/ros/spin.py``, ``wait_for_acks``)."""
+
+
 class PlantSimNode(Node):
     """The simulated plant behind the driver's loop; see the module docstring."""
 
@@ -105,6 +110,7 @@ class PlantSimNode(Node):
         device.open()
         self.core = DriverCore(device, Guard(device.output_limit, c.command_timeout,
                                              math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None))
+        self.ack_wait_s = ACK_WAIT_S
         self.stats = LoopStats(self.dt, c.latency_warning, 0.0 if c.lockstep else c.max_command_age)
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)

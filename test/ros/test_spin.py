@@ -122,3 +122,33 @@ def test_an_override_that_names_no_parameter_is_warned_with_the_parameters_there
     text = log.read_text()
     assert "polcy, scheme: no such parameter of mixer" in text, text
     assert "policy" in text.split("its parameters:")[1]
+
+
+class FakePublisher:
+    def __init__(self, acked_after, clock):
+        self.acked_after, self.clock, self.asked = acked_after, clock, []
+
+    def wait_for_all_acked(self, timeout):
+        self.asked.append(timeout.nanoseconds * 1e-9)
+        waited = min(self.acked_after, timeout.nanoseconds * 1e-9)
+        self.clock[0] += waited
+        return self.acked_after <= timeout.nanoseconds * 1e-9
+
+
+def test_waiting_for_acks_shares_one_budget_and_says_whether_all_came(monkeypatch):
+    """Only nodes with ``ack_wait_s`` wait; a reader that never acknowledges costs the rest of
+    the wait, not a wait per publisher."""
+    from types import SimpleNamespace
+
+    from fjm_control.ros import spin
+
+    clock = [100.0]
+    monkeypatch.setattr(spin.time, "monotonic", lambda: clock[0])
+    fast, dead, late = FakePublisher(0.1, clock), FakePublisher(1e9, clock), FakePublisher(0.1, clock)
+    other = FakePublisher(0.1, clock)
+    nodes = [SimpleNamespace(publishers=[fast, dead], ack_wait_s=2.0), SimpleNamespace(publishers=[late], ack_wait_s=2.0),
+             SimpleNamespace(publishers=[other])]
+    assert spin.wait_for_acks(nodes) is False
+    assert fast.asked == [pytest.approx(2.0)] and dead.asked == [pytest.approx(1.9)]
+    assert late.asked == [pytest.approx(0.0)] and other.asked == [], "a node without ack_wait_s does not wait"
+    assert spin.wait_for_acks([SimpleNamespace(publishers=[FakePublisher(0.1, clock)], ack_wait_s=2.0)]) is True
