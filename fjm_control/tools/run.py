@@ -37,9 +37,11 @@ from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 IDLE_READER = "fjm_control.nodes.idle_reader"
 """The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
 PLANTS = ("plant_sim", "external")
-PLANT_STOP_S = 15.0
-"""s the plant gets after SIGINT before SIGTERM: it stops its clock and writes its statistics,
-which a loaded machine can slow down beyond the others' 5 s."""
+STOP_GRACE_S = 15.0
+"""s a node gets after SIGINT before SIGTERM: the plant stops its clock, writes its statistics
+and waits for its readers' acknowledgements, and any node's teardown has taken more than 5 s
+on a loaded machine (a fresh-clone run beside two busy loops SIGTERMed four controllers that
+had logged their exit); a node that is done exits at once."""
 LOCKSTEP_DRAIN_S = 2.0
 """A lock-step plant exits after its last sample, possibly before this process has taken in the
 last ones still in flight: the record ends only once no sample has come for this long."""
@@ -428,8 +430,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     finally:
         recorder = {n: p for n, p in procs.items() if n == "recorder"}
         # The plant after its command sources, so that its watchdog leaves 0 V applied.
-        codes = stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")})
-        codes |= stop_all({n: p for n, p in procs.items() if n == "plant_sim"}, grace=PLANT_STOP_S)
+        codes = stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")}, grace=STOP_GRACE_S)
+        codes |= stop_all({n: p for n, p in procs.items() if n == "plant_sim"}, grace=STOP_GRACE_S)
         if recorder:
             time.sleep(RECORDER_DRAIN_S)
             codes |= stop_all(recorder, grace=30.0)
