@@ -139,6 +139,10 @@ class Verdict:
 LATE_NOTE = " (late commands alone can cause this: rerun on an idle machine)"
 
 
+def _late_note(late: bool) -> str:
+    return LATE_NOTE if late else ""
+
+
 class Context:
     """What the program asks of the world besides samples (the ROS side, or a test double)."""
 
@@ -275,7 +279,7 @@ def _failed_if(clause: str, parts: list[str], fails: list[str], wrong: bool, fig
     if not fails:
         return Verdict(clause, "pass", "; ".join(parts), figures if figures is not None else {})
     late = not wrong
-    return Verdict(clause, "fail", "; ".join(parts + fails) + (LATE_NOTE if late else ""),
+    return Verdict(clause, "fail", "; ".join(parts + fails) + _late_note(late),
                    figures if figures is not None else {}, late)
 
 
@@ -455,7 +459,7 @@ def _sign_hub(samples: Sequence[Sample], c: Contract) -> Verdict:
         return Verdict("sign: hub", "fail", detail + ": sign reversed", figures)
     late = _mostly_zero(w, c.probe_volts)
     return Verdict("sign: hub", "fail", detail + f": did not move (need {SIGN_MIN_RAD} rad)"
-                   + (LATE_NOTE if late else ""), figures, late)
+                   + _late_note(late), figures, late)
 
 
 def _sign_deflection(samples: Sequence[Sample], c: Contract) -> Verdict:
@@ -473,7 +477,7 @@ def _sign_deflection(samples: Sequence[Sample], c: Contract) -> Verdict:
         return Verdict("sign: deflection", "fail", detail + ": reversed (alpha > 0 while accelerating +)",
                        figures)
     late = _mostly_zero(w, c.probe_volts)
-    return Verdict("sign: deflection", "fail", detail + ": no deflection seen" + (LATE_NOTE if late else ""),
+    return Verdict("sign: deflection", "fail", detail + ": no deflection seen" + _late_note(late),
                    figures, late)
 
 
@@ -554,7 +558,7 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
         peak = max(abs(s.theta) for s in hub)
         late = _mostly_zero([s for s in hub if s.phase == "hub drive"], c.probe_volts)
         return [Verdict(n, "fail", f"the hub never passed the limit (reached {deg(peak):.1f} deg of "
-                        f"{deg(lim):g})" + (LATE_NOTE if late else ""), late=late) for n in names]
+                        f"{deg(lim):g})" + _late_note(late), late=late) for n in names]
     latched = [s for s in hub[j + 2:] if s.phase in ("hub drive", "hub latched")]
     live = [s for s in latched if not _close(s.volts, 0.0)]
     cross = hub[j]
@@ -596,7 +600,7 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
                      f"{deg(end[-1].theta):.1f} deg")
     late = few_inward and len(fails) == 1 and all(
         _close(s.volts, 0.0) or _close(s.volts, -math.copysign(c.probe_volts, s.theta)) for s in rec)
-    latch = Verdict(names[1], "fail" if fails else "pass", "; ".join(fails + parts) + (LATE_NOTE if late else ""),
+    latch = Verdict(names[1], "fail" if fails else "pass", "; ".join(fails + parts) + _late_note(late),
                     late=late)
     return [trip, latch]
 

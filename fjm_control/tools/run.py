@@ -308,7 +308,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
         raise KeyboardInterrupt
 
 
-def stop_all(procs: dict[str, subprocess.Popen], grace: float = 5.0) -> dict[str, int]:
+def stop_all(procs: dict[str, subprocess.Popen], grace: float = STOP_GRACE_S) -> dict[str, int]:
     """SIGINT every process, then SIGTERM, then SIGKILL; their exit codes."""
     for p in procs.values():
         if p.poll() is None:
@@ -430,8 +430,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     finally:
         recorder = {n: p for n, p in procs.items() if n == "recorder"}
         # The plant after its command sources, so that its watchdog leaves 0 V applied.
-        codes = stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")}, grace=STOP_GRACE_S)
-        codes |= stop_all({n: p for n, p in procs.items() if n == "plant_sim"}, grace=STOP_GRACE_S)
+        codes = stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")})
+        codes |= stop_all({n: p for n, p in procs.items() if n == "plant_sim"})
         if recorder:
             time.sleep(RECORDER_DRAIN_S)
             codes |= stop_all(recorder, grace=30.0)
