@@ -5,6 +5,7 @@
   its peers by unicast on loopback (participant ids 0-31). Apply it to any node with
     FASTDDS_DEFAULT_PROFILES_FILE=<this file> ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
   (rmw_fastrtps adds its own shared-memory transport under LOCALHOST, which would undo it).
+  Discovery and heartbeat timing as in fastdds.xml (see there).
   Element names: Fast DDS XML profiles, "Transport descriptors" and "Participant profiles".
 -->
 <dds xmlns="http://www.eprosima.com">
@@ -28,8 +29,20 @@
           <initialPeersList>
             <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
           </initialPeersList>
+          <discovery_config>
+            <initialAnnouncements>
+              <count>10</count>
+              <period><sec>0</sec><nanosec>100000000</nanosec></period>
+            </initialAnnouncements>
+            <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+          </discovery_config>
         </builtin>
       </rtps>
     </participant>
+    <data_writer profile_name="fjm_writer" is_default_profile="true">
+      <times>
+        <heartbeat_period><sec>0</sec><nanosec>100000000</nanosec></heartbeat_period>
+      </times>
+    </data_writer>
   </profiles>
 </dds>

@@ -17,7 +17,7 @@ ROS_DIRS = ("ros", "nodes")
 """Layers whose every test starts ROS processes or rclpy nodes. Elsewhere a module that does says
 so with ``pytestmark = pytest.mark.ros``; a test of a module that imports rclpy or a process
 helper of ``rosgraph`` at its top without that mark fails."""
-PROCESS_HELPERS = {"BIN", "Probe", "env_for", "new_domain", "processes", "stop_processes"}
+PROCESS_HELPERS = {"BIN", "Probe", "env_for", "new_domain", "processes", "stop_processes", "udp_env"}
 TEST = pathlib.Path(__file__).resolve().parent
 
 

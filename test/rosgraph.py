@@ -12,6 +12,10 @@ import subprocess
 import sys
 import time
 
+from fjm_control.tools.run import PROFILE, config_file
+
+os.environ.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(config_file(PROFILE, ".xml")))
+"""Every process and in-test node gets fjm's Fast DDS profile, as under ``fjm run``."""
 BIN = pathlib.Path(sys.executable).parent
 BROKEN = pathlib.Path(__file__).parent / "broken_drivers"
 """Drivers with one fault each (``FAILS``: the clauses ``fjm check-driver`` must fail), importable."""
@@ -72,6 +76,14 @@ def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                ROS_LOG_DIR=str(tmp / "roslog"), PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
     return env
+
+
+def udp_env(env: dict[str, str]) -> dict[str, str]:
+    """``env`` with ``fjm run --transport udp``'s Fast DDS settings: UDP on loopback alone."""
+    from fjm_control.tools.run import ros_env
+
+    udp = ros_env("udp")
+    return env | {k: udp[k] for k in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
 
 
 @contextlib.contextmanager

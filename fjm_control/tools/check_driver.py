@@ -214,7 +214,10 @@ def run(options: argparse.Namespace, log: Callable[[str], None] = print) -> tupl
     from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
     from fjm_control.ros.spin import make_executor
 
+    from fjm_control.tools.run import PROFILE, config_file
+
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    os.environ.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(config_file(PROFILE, ".xml")))
     context = RclContext()
     rclpy.init(context=context)
     checker = CheckerNode(context)

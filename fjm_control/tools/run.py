@@ -45,16 +45,16 @@ had logged their exit); a node that is done exits at once."""
 LOCKSTEP_DRAIN_S = 2.0
 """A lock-step plant exits after its last sample, possibly before this process has taken in the
 last ones still in flight: the record ends only once no sample has come for this long."""
-RECORDER_DRAIN_S = 0.5
-"""After the other nodes have stopped, the recorder gets this long to take in what is in flight."""
 LOCKSTEP_TIMEOUT_S = 60.0
 """plant_sim ``lockstep_timeout`` in a lock-step run: its 0 V on a late command would part the run
 from the offline loop, and a loaded machine can delay a command by more than the default 1 s (a
 node that dies ends the run anyway)."""
-REALTIME_LEAD_S = 4.0
-"""Real-time runs step this long after the first sample. Fast DDS announces a participant in a
-burst at start-up and then every 3 s, so a pair of nodes that missed each other's burst (a busy
-start on two cores) matches within 3 s: the step waits until the whole graph is connected."""
+REALTIME_LEAD_S = 1.5
+"""Real-time runs step this long after the first sample. Under fjm's Fast DDS profile
+(:data:`PROFILE`) a participant announces itself every 0.5 s, so a pair of nodes that missed each
+other's start-up burst (a busy start on two cores) matches within 0.5 s: the step waits until the
+whole graph is connected (with Fast DDS's default of 3 s, set ``start_delay: 4.0`` for the
+reference in a parameter file)."""
 
 
 def config_file(scheme: str, suffix: str = ".yaml") -> pathlib.Path:
@@ -234,7 +234,7 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
             sets["wait_for_shaped"] = "true"
         if node == "reference":
             sets["start_delay"] = "0.0"
-    elif node == "reference":
+    elif node == "reference" and "start_delay" not in given_in_files(node, spec):
         sets["start_delay"] = repr(REALTIME_LEAD_S)
     return sets
 
@@ -328,22 +328,30 @@ TRANSPORTS = ("udp", "shm")
 """``--transport``: ``shm`` is Fast DDS's own default under localhost discovery (shared memory
 plus UDP); ``udp`` is UDPv4 on loopback alone, through the profile :data:`UDP_PROFILE`. Without
 the option a node keeps whatever the environment says (docs/hardware.md, section 6)."""
+PROFILE = "fastdds"
+"""``config/fastdds.xml``: Fast DDS's transports with shorter discovery announcements and
+heartbeats; every node of ``fjm run`` gets it unless ``FASTDDS_DEFAULT_PROFILES_FILE`` names
+another (``--transport shm`` applies it regardless)."""
 UDP_PROFILE = "fastdds_udp_loopback"
-"""``config/fastdds_udp_loopback.xml``. It needs ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``:
-under ``LOCALHOST`` rmw_fastrtps replaces the transports with its own shared memory and UDP
-(and ignores ``FASTDDS_BUILTIN_TRANSPORTS``), which is what ``--transport udp`` did before."""
+"""``config/fastdds_udp_loopback.xml``: :data:`PROFILE`'s timing on UDPv4 over loopback alone. It
+needs ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``: under ``LOCALHOST`` rmw_fastrtps replaces
+the transports with its own shared memory and UDP (and ignores ``FASTDDS_BUILTIN_TRANSPORTS``),
+which is what ``--transport udp`` did before."""
 
 
 def ros_env(transport: str | None = None) -> dict[str, str]:
-    """The environment of every node: localhost discovery, a private domain, and the transport
-    (``transport`` from :data:`TRANSPORTS`; None keeps the caller's environment)."""
+    """The environment of every node: localhost discovery, a private domain, fjm's Fast DDS
+    profile and the transport (``transport`` from :data:`TRANSPORTS`; None keeps the caller's
+    discovery range and profile where set)."""
     env = dict(os.environ)
     if transport == "udp":
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(UDP_PROFILE, ".xml"))
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     elif transport == "shm":
-        env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(PROFILE, ".xml"))
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(PROFILE, ".xml"))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     env.setdefault("PYTHONUNBUFFERED", "1")
@@ -361,8 +369,6 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
                                            "FASTDDS_DEFAULT_PROFILES_FILE") if k in env})
-    if spec.transport == "shm":
-        os.environ.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
     rec = Recording()
     procs: dict[str, subprocess.Popen] = {}
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
@@ -433,7 +439,6 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
         codes = stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")})
         codes |= stop_all({n: p for n, p in procs.items() if n == "plant_sim"})
         if recorder:
-            time.sleep(RECORDER_DRAIN_S)
             codes |= stop_all(recorder, grace=30.0)
     wall = time.monotonic() - t0
     crashed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130)}

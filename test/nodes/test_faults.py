@@ -30,7 +30,7 @@ import time
 
 import psutil
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain, shm_in_use, stop_processes
+from rosgraph import BIN, Probe, env_for, new_domain, shm_in_use, stop_processes, udp_env
 
 
 
@@ -341,8 +341,12 @@ def fastdds_shm_clean(env: dict) -> subprocess.CompletedProcess:
 
 
 def test_kill_each_node_then_the_plant(tmp_path):
+    """Over UDP (``--transport udp``): with Fast DDS's shared memory a process started again after
+    a ``kill -9`` can match and yet never receive (eProsima/Fast-DDS issues 5053 and 5469; here a
+    restarted shaper once got nothing for 60 s), which is docs/hardware.md's reason to run a rig on
+    UDP. The probe in this process keeps shared memory and reaches the nodes over UDP."""
     domain = private_domain()
-    env = env_for(domain, tmp_path)
+    env = udp_env(env_for(domain, tmp_path))
     graph = Graph(env, tmp_path, params_file(tmp_path))
     probe = Probe(domain)
     rec = Recorder(probe)

@@ -286,10 +286,11 @@ def test_a_bad_parameter_at_start_up_is_refused_with_its_name_and_range(exe, arg
 
 def test_the_transport_choice_reaches_the_nodes_environment_and_nothing_else(monkeypatch):
     """udp: the loopback profile, with the discovery range under which rmw_fastrtps keeps it
-    (under LOCALHOST it installs its own shared memory and UDP whatever the profile says)."""
+    (under LOCALHOST it installs its own shared memory and UDP whatever the profile says);
+    otherwise fjm's profile unless the caller named one."""
     monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
-    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in fjm_run.ros_env()
+    assert fjm_run.ros_env()["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds.xml")
     assert fjm_run.ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     udp = fjm_run.ros_env("udp")
     assert udp["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds_udp_loopback.xml")
@@ -297,6 +298,7 @@ def test_the_transport_choice_reaches_the_nodes_environment_and_nothing_else(mon
     monkeypatch.setenv("FASTDDS_DEFAULT_PROFILES_FILE", "/site/profile.xml")
     assert fjm_run.ros_env()["FASTDDS_DEFAULT_PROFILES_FILE"] == "/site/profile.xml"
     shm = fjm_run.ros_env("shm")
-    assert "FASTDDS_DEFAULT_PROFILES_FILE" not in shm and shm["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert shm["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds.xml")
+    assert shm["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     with pytest.raises(ValueError, match="transport must be one of udp, shm"):
         fjm_run.RunSpec("pd_flc", 1.0, transport="tcp")
