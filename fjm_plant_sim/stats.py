@@ -15,6 +15,14 @@ STATS_WINDOW = 600_000
 long run on hardware keeps bounded memory."""
 
 
+GAP_S = 0.02
+"""s: tick intervals and intervals between command arrivals longer than this are listed in
+``stats_file`` (``tick_gaps``, ``command_gaps``): the loop or the command stream stopped, 20
+periods at 1 kHz."""
+GAP_LOG = 100_000
+"""The command gaps kept (the newest)."""
+
+
 LATENCY_WARNING = 0.0025
 """s: half the smallest delay margin of the paper's schemes at 1 kHz (5 ms, PD-FLC-FLC;
 :mod:`fjm_control.offline.delay_margin`), the default threshold of the latency warning of
@@ -130,8 +138,10 @@ class LoopStats:
         self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
         self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
         self.sent = SentSamples(warn_above, max_age=max_age)
+        self.command_gaps: deque[list[float]] = deque(maxlen=GAP_LOG)
         self._stale_pending = 0
         self._had_command = False
+        self._arrived: float | None = None
 
     def published(self, ns: int, now: float) -> None:
         """The sample stamped ``ns`` (ns) was sent at ``now`` (s)."""
@@ -143,7 +153,12 @@ class LoopStats:
 
     def answered(self, ns: int, now: float) -> float | None:
         """A command answering the sample stamped ``ns`` arrived at ``now`` (s): its latency (s),
-        kept for :meth:`timing` (None: not a sample sent and unanswered)."""
+        kept for :meth:`timing` (None: not a sample sent and unanswered). An arrival more than
+        :data:`GAP_S` after the one before adds ``[now, interval]`` (s) to :attr:`command_gaps`,
+        whether the command is then applied or not (a stale answer still shows the stream flows)."""
+        if self._arrived is not None and now - self._arrived > GAP_S:
+            self.command_gaps.append([now, now - self._arrived])
+        self._arrived = now
         latency = self.sent.answered(ns, now)
         if latency is not None:
             self.latency_s.append(latency)
@@ -165,6 +180,15 @@ class LoopStats:
             self._stale_pending = 0
         else:
             self._stale_pending += self._had_command
+
+    def tick_gaps(self, above: float = GAP_S) -> list[list[float]]:
+        """Tick intervals longer than ``above`` (s), each ``[end, interval]`` (s): the start of the
+        tick that ended it and the interval."""
+        if len(self.tick_s) < 2:
+            return []
+        ticks = np.asarray(self.tick_s)
+        gaps = np.diff(ticks)
+        return [[float(ticks[i + 1]), float(gaps[i])] for i in np.flatnonzero(gaps > above)]
 
     def timing(self) -> dict:
         """``rate_hz`` and ``jitter_us`` (|tick interval - period|) over the ticks, ``latency_us``

@@ -8,20 +8,43 @@ the node then ran until a second one (1 of 38 SIGINTs sent 1.0-1.4 s after the
 start of ``zvdd_shaper``). Each entry point here first installs a handler that
 only records SIGINT and SIGTERM, then imports the node module;
 :func:`fjm_control.ros.spin.run_nodes` stops at once if one was recorded.
+
+That still leaves the interpreter's own start-up and the import of this module,
+where a signal can end the process with a traceback or, inside the same import
+callbacks, be lost (seen once in 120 SIGINTs 0.05-0.15 s after the start of
+``zvdd_shaper`` on Python 3.12 beside two busy loops). A launcher closes that
+window with :func:`stop_signals_held`: the child starts with SIGINT and SIGTERM
+blocked, a signal sent meanwhile stays pending, and the entry point unblocks
+them once its handler is in place, which takes the pending one. ``fjm run``
+and ``fjm bench`` start every node so.
 This module imports nothing but the standard library and the node table
 (:mod:`fjm_control.core.graph`, itself standard library only).
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import signal
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 from fjm_control.core.graph import EXECUTABLES
 
 RECEIVED: list[int] = []
 """Signals received before the node's own handlers were installed."""
+STOP_SIGNALS = frozenset((signal.SIGINT, signal.SIGTERM))
+
+
+@contextlib.contextmanager
+def stop_signals_held() -> Iterator[None]:
+    """SIGINT and SIGTERM blocked in the calling thread meanwhile: a process started inside
+    inherits the block until its entry point takes them (a signal to this process meanwhile waits
+    for the end of the block)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _record(signum: int, frame: Any) -> None:
@@ -34,6 +57,7 @@ def _entry(target: str) -> Callable[[], int]:
     def main() -> int:
         signal.signal(signal.SIGINT, _record)
         signal.signal(signal.SIGTERM, _record)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
         return getattr(importlib.import_module(module), func)()
 
     main.__doc__ = f"Run ``{target}`` with signals recorded from the start."

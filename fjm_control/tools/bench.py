@@ -46,6 +46,18 @@ from the plant (its loop statistics) and /proc (CPU after the first second):
 * ``variants.<name>.*``: the same for every configuration measured;
 * ``scaling.rate.<hz>.*``, ``scaling.idle_readers.<n>.*``: the same;
 * ``settings.machine``: CPU model, cores, kernel, Python.
+
+(f) Stalls of the surviving nodes after ``kill -9``, per Fast DDS transport (shared memory,
+today's default, then UDP on loopback), side by side in the same run: PD-FLC-FLC with the ZVDD
+shaper at 500 Hz, ``stall_kills`` kills cycling over the non-plant nodes, each restarted; the
+rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.tools.stalls`.
+
+* ``stalls.<transport>.{kills,stalls,longest_ms}``: kills, gaps longer than 50 ms after a
+  kill, the longest gap after a kill (ms); ``stalls_ms``, ``loop_stalls`` (of them, the
+  plant's own loop), ``after_restart`` (command gaps > 50 ms after a ``pd_flc``/``mixer``
+  restart, not counted: the replacement is on the path), ``lead_stalls`` (before the first
+  kill), ``resumed_s_max`` (restart -> commands arriving), ``unresumed``, ``latency_us``
+  (whole run), ``per_kill``, ``crashed``, ``logs``.
 """
 
 from __future__ import annotations
@@ -65,6 +77,7 @@ from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 from fjm_control.tools.progress import bar
+from fjm_control.tools.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
 
 SIZES = (201, 2001, 20001)
 NC_RANGES = (1.2, 0.015, 447.0)
@@ -83,6 +96,9 @@ class Settings:
     graph_s: float
     scale_s: float
     variants: tuple[str, ...]
+    stall_kills: int
+    link_s: float = 10.0
+    link_delays_ms: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0)
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
@@ -91,9 +107,10 @@ FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, o
                                                       "separate_gc_freeze",
                                                       "separate_realtime_gc_freeze",
                                                       "separate_realtime_pinned", "composed",
-                                                      "composed_realtime"))
+                                                      "composed_realtime"), stall_kills=20)
 QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
-                 graph_s=3.0, scale_s=2.0, variants=("separate", "composed"))
+                 graph_s=3.0, scale_s=2.0, variants=("separate", "composed"), stall_kills=4,
+                 link_s=2.0, link_delays_ms=(4.0,))
 
 GRAPH_SCHEME = "pd_flc_flc"
 VARIANTS: dict[str, dict] = {
@@ -327,33 +344,35 @@ def graph_table(rows: dict[str, dict], label: str) -> list[str]:
 
 def report(res: dict) -> str:
     """Human-readable tables of a :func:`run` result."""
-    fz = res["fuzzy"]
-    lines = ["Fuzzy inference: fjm_control.core.fuzzy.Mamdani vs skfuzzy ControlSystemSimulation.compute()",
-             f"  ours: PD-FLC {fz['us_per_eval']['pd_flc']:.1f} us/eval, "
-             f"nc-FLC {fz['us_per_eval']['nc_flc']:.1f} us/eval (median, {res['settings']['ours_inputs']} inputs"
-             f" x {res['settings']['ours_repeats']} blocks)",
-             "",
-             f"  {'rule base':<9} {'points':>6} {'ours us':>9} {'skfuzzy us':>11} {'speedup':>9} "
-             f"{'max |du|':>11} {'max |du|/L':>11} {'no-fire':>8}"]
-    for name, sizes in fz["skfuzzy"].items():
-        unit = "" if name == "pd_flc" else " V"
-        for n, r in sizes.items():
-            lines.append(
-                f"  {name:<9} {n:>6} {r['us_per_eval_ours']:>9.1f} {r['us_per_eval']:>11.0f} "
-                f"{r['speedup']:>8.0f}x {r['max_abs_diff']:>9.2e}{unit:<2} {r['max_norm_diff']:>11.2e} "
-                f"{r['n_no_fire']:>4}/{r['n_inputs']:<3}"
-                + ("" if r["no_fire_mismatch"] == 0 else f"  MISMATCH {r['no_fire_mismatch']}"))
-    lines += [f"  speedup_vs_skfuzzy (PD-FLC, 2001 points): {fz['speedup_vs_skfuzzy']:.0f}x; "
-              f"max_abs_diff: {fz['max_abs_diff']:.2e}",
-              "",
-              f"Offline closed loop: simulate(scheme, duration={DURATION_S:g}) best of "
-              f"{res['settings']['offline_repeats']}",
-              f"  {'scheme':<11} {'wall s':>8} {'sim s / wall s':>15}"]
-    off = res["offline"]
-    for s in SCHEMES:
-        lines.append(f"  {s:<11} {off['wall_s'][s]:>8.3f} {off['realtime_factor_per_scheme'][s]:>15.1f}")
-    lines.append(f"  {'all three':<11} {sum(off['wall_s'].values()):>8.3f} {off['realtime_factor_all']:>15.1f}")
-    lines.append(f"  realtime_factor (slowest scheme): {off['realtime_factor']:.1f}")
+    lines: list[str] = []
+    if "fuzzy" in res:
+        fz = res["fuzzy"]
+        lines += ["Fuzzy inference: fjm_control.core.fuzzy.Mamdani vs skfuzzy ControlSystemSimulation.compute()",
+                  f"  ours: PD-FLC {fz['us_per_eval']['pd_flc']:.1f} us/eval, "
+                  f"nc-FLC {fz['us_per_eval']['nc_flc']:.1f} us/eval (median, {res['settings']['ours_inputs']} inputs"
+                  f" x {res['settings']['ours_repeats']} blocks)",
+                  "",
+                  f"  {'rule base':<9} {'points':>6} {'ours us':>9} {'skfuzzy us':>11} {'speedup':>9} "
+                  f"{'max |du|':>11} {'max |du|/L':>11} {'no-fire':>8}"]
+        for name, sizes in fz["skfuzzy"].items():
+            unit = "" if name == "pd_flc" else " V"
+            for n, r in sizes.items():
+                lines.append(
+                    f"  {name:<9} {n:>6} {r['us_per_eval_ours']:>9.1f} {r['us_per_eval']:>11.0f} "
+                    f"{r['speedup']:>8.0f}x {r['max_abs_diff']:>9.2e}{unit:<2} {r['max_norm_diff']:>11.2e} "
+                    f"{r['n_no_fire']:>4}/{r['n_inputs']:<3}"
+                    + ("" if r["no_fire_mismatch"] == 0 else f"  MISMATCH {r['no_fire_mismatch']}"))
+        lines += [f"  speedup_vs_skfuzzy (PD-FLC, 2001 points): {fz['speedup_vs_skfuzzy']:.0f}x; "
+                  f"max_abs_diff: {fz['max_abs_diff']:.2e}",
+                  "",
+                  f"Offline closed loop: simulate(scheme, duration={DURATION_S:g}) best of "
+                  f"{res['settings']['offline_repeats']}",
+                  f"  {'scheme':<11} {'wall s':>8} {'sim s / wall s':>15}"]
+        off = res["offline"]
+        for s in SCHEMES:
+            lines.append(f"  {s:<11} {off['wall_s'][s]:>8.3f} {off['realtime_factor_per_scheme'][s]:>15.1f}")
+        lines.append(f"  {'all three':<11} {sum(off['wall_s'].values()):>8.3f} {off['realtime_factor_all']:>15.1f}")
+        lines.append(f"  realtime_factor (slowest scheme): {off['realtime_factor']:.1f}")
     if "variants" in res:
         s = res["settings"]
         lines += ["", f"Live graph, {GRAPH_SCHEME}, real time, {s['graph_s']:g} s after the step "
@@ -367,30 +386,66 @@ def report(res: dict) -> str:
         lines += ["", f"Scaling, separate processes, {s['scale_s']:g} s each"]
         lines += graph_table({f"{k} Hz": v for k, v in sc["rate"].items()}, "sample rate")
         lines += graph_table({f"+{k} idle reader(s)": v for k, v in sc["idle_readers"].items()}, "1 kHz with")
-    return "\n".join(lines)
+    if "stalls" in res:
+        k = res["settings"]["stall_kills"]
+        lines += ["", f"Stalls after kill -9, per transport, the same run: {k} kills each of the non-plant nodes "
+                      "in turn, restarted (gaps in the plant's log: no command arrived or no tick, logged from 20 ms; "
+                      "longest in ms; lead: before the first kill; after restart: pd_flc/mixer replacement on "
+                      "the path, not counted; resumed: restart -> commands arriving, s; latency max over the "
+                      "whole run)"]
+        lines += stall_table(res["stalls"])
+    if "link" in res:
+        from fjm_control.tools.link_bench import link_table
+
+        lines += ["", *link_table(res["link"])]
+    return "\n".join(lines).lstrip("\n")
 
 
-def run(quick: bool = False, live: bool = True, show_progress: bool = False) -> dict:
-    """Every part (``live=False``: without the ROS graph); the returned dict is what ``--json``
-    prints. ``show_progress``: a bar on a terminal, in planned seconds."""
+def run(quick: bool = False, live: bool = True, show_progress: bool = False, stalls_only: bool = False,
+        link_only: bool = False) -> dict:
+    """Every part (``live=False``: without the ROS graph; ``stalls_only``: part (f) alone;
+    ``link_only``: part (g) alone); the returned dict is what ``--json`` prints.
+    ``show_progress``: a bar on a terminal, in planned seconds."""
+    if (stalls_only or link_only) and not live:
+        raise ValueError("the stall and two-host parts are live ROS graphs: they need live")
+    if stalls_only and link_only:
+        raise ValueError("choose one of stalls_only and link_only")
+    only = stalls_only or link_only
     cfg = QUICK if quick else FULL
     t0 = time.perf_counter()
-    planned = OFFLINE_PARTS_S * (0.3 if quick else 1.0)
-    if live:
+    offline_s = 0.0 if only else OFFLINE_PARTS_S * (0.3 if quick else 1.0)
+    planned = offline_s
+    if live and not only:
         planned += len(cfg.variants) * (cfg.graph_s + LIVE_OVERHEAD_S)
         planned += (len(RATES_HZ) + len(IDLE_READERS)) * (cfg.scale_s + LIVE_OVERHEAD_S)
+    if live and not link_only:
+        planned += stalls_planned_s(cfg.stall_kills)
+    if live and not stalls_only:
+        planned += (2 + len(cfg.link_delays_ms)) * (cfg.link_s + LIVE_OVERHEAD_S)
     with bar(round(planned), "fjm bench", enabled=show_progress, unit="s") as progress:
-        res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "machine": machine()},
-               "fuzzy": bench_fuzzy(cfg)}
-        res["offline"] = bench_offline(cfg)
-        progress.update(round(OFFLINE_PARTS_S * (0.3 if quick else 1.0)))
-        if live:
-            res["variants"] = bench_graph(cfg, progress.update)
-            res["graph"] = res["variants"]["separate"]
-            res["composed"] = res["variants"]["composed"]
-            res["scaling"] = bench_scaling(cfg, progress.update)
+        res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "machine": machine()}}
+        if not only:
+            res["fuzzy"] = bench_fuzzy(cfg)
+            res["offline"] = bench_offline(cfg)
+            progress.update(round(offline_s))
+            if live:
+                res["variants"] = bench_graph(cfg, progress.update)
+                res["graph"] = res["variants"]["separate"]
+                res["composed"] = res["variants"]["composed"]
+                res["scaling"] = bench_scaling(cfg, progress.update)
+        if live and not link_only:
+            res["stalls"] = bench_stalls(cfg.stall_kills, progress.update)
+        if live and not stalls_only:
+            res["link"] = bench_link_part(cfg, progress.update)
     res["settings"]["wall_s_total"] = time.perf_counter() - t0
     return res
+
+
+def bench_link_part(cfg: Settings, step: Callable[[float], object] = lambda s: None) -> dict:
+    """Part (g): the graph across two hosts (:mod:`fjm_control.tools.link_bench`)."""
+    from fjm_control.tools.link_bench import bench_link
+
+    return bench_link(GRAPH_SCHEME, cfg.link_s, cfg.link_delays_ms, step=lambda: step(cfg.link_s + LIVE_OVERHEAD_S))
 
 
 OFFLINE_PARTS_S = 60.0
@@ -416,11 +471,23 @@ def machine() -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fjm_control.tools.bench", description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="shortened runs for CI (about 2 min); no pass/fail on timing")
+    parser.add_argument("--quick", action="store_true",
+                        help="shortened runs for CI (about 3.5 min; the stall part 4 kills per transport); "
+                             "no pass/fail on timing")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--no-graph", action="store_true", help="skip the live ROS graph parts")
+    parser.add_argument("--stalls-only", action="store_true",
+                        help="only the stalls after kill -9 per transport (part f; about 4.5 min, --quick 1.5 min)")
+    parser.add_argument("--link-only", action="store_true",
+                        help="only the two-host part: one host against across a link, and a delay sweep "
+                             "(part g; needs root for the network namespaces)")
     args = parser.parse_args(argv)
-    res = run(quick=args.quick, live=not args.no_graph, show_progress=not args.json)
+    if (args.stalls_only or args.link_only) and args.no_graph:
+        parser.error("--stalls-only and --link-only are live ROS graph parts: not with --no-graph")
+    if args.stalls_only and args.link_only:
+        parser.error("choose one of --stalls-only and --link-only")
+    res = run(quick=args.quick, live=not args.no_graph, show_progress=not args.json, stalls_only=args.stalls_only,
+              link_only=args.link_only)
     if args.json:
         json.dump(res, sys.stdout, indent=2, sort_keys=True)
         sys.stdout.write("\n")

@@ -14,6 +14,7 @@ COMMANDS = {
     "check-driver": ("fjm_control.tools.check_driver", "check the joint-state publisher against docs/hardware.md"),
     "report": ("fjm_control.tools.report", "metrics and figures of a recorded rosbag2 run, one row per step"),
     "identify": ("fjm_control.tools.identify", "estimate the deflection mode from a bag; rank and write shapers"),
+    "link-profile": ("fjm_control.tools.twohost", "the Fast DDS profile of one host of a two-host deployment"),
 }
 
 

@@ -1,8 +1,9 @@
 """Launch descriptions of the schemes for ``ros2 launch`` (needs ``launch``/``launch_ros``).
 
 Each mirrors ``fjm run --scheme X`` in real-time mode: the same nodes, the
-scheme's parameter file (or ``params_file:=``) and the same overrides, except
-that there is no recorder, so the plant waits for one reader fewer.
+scheme's parameter file (or ``params_file:=``), the same overrides and fjm's Fast
+DDS profile (``config/fastdds.xml``, unless ``FASTDDS_DEFAULT_PROFILES_FILE`` is set),
+except that there is no recorder, so the plant waits for one reader fewer.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def describe(scheme: str):
     """The ``LaunchDescription`` of ``scheme``."""
     from ament_index_python.packages import get_package_share_directory
     from launch import LaunchDescription
-    from launch.actions import DeclareLaunchArgument
+    from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
@@ -34,6 +35,9 @@ def describe(scheme: str):
     extra = overrides(scheme)
     actions = [DeclareLaunchArgument("params_file", default_value=default,
                                      description=f"ROS parameter file for the {scheme} nodes")]
+    if not os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        profile = os.path.join(get_package_share_directory(PACKAGE), "config", "fastdds.xml")
+        actions.append(SetEnvironmentVariable("FASTDDS_DEFAULT_PROFILES_FILE", profile))
     for name in SCHEME_NODES[scheme]:
         parameters = [params_file] + ([extra[name]] if name in extra else [])
         actions.append(Node(package=PACKAGE, executable=name, name=name, output="screen",

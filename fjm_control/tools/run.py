@@ -13,6 +13,7 @@ chooses Fast DDS's transport (:data:`TRANSPORTS`).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import pathlib
@@ -32,6 +33,7 @@ from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.evaluation import paper_metrics
 from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
 from fjm_control.tools.progress import bar
+from fjm_control.ros.entry import stop_signals_held
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
@@ -155,12 +157,13 @@ class RunSpec:
             raise ValueError(f"rate must be in [1, 20000] Hz, got {self.rate_hz!r}")
 
 
-def node_args(node: str, spec: RunSpec, logdir: pathlib.Path) -> list[str]:
-    """Arguments of ``node``'s entry point; the recorder reads no ``extra_params``."""
+def node_args(node: str, spec: RunSpec, logdir: pathlib.Path, overrides: dict[str, str] | None = None) -> list[str]:
+    """Arguments of ``node``'s entry point; the recorder reads no ``extra_params``; ``overrides``
+    replace or add to what :func:`node_sets` sets."""
     args = ["--ros-args", "--params-file", str(spec.params)]
     for extra in spec.extra_params if node != "recorder" else ():
         args += ["--params-file", str(extra)]
-    for k, v in node_sets(node, spec, logdir).items():
+    for k, v in (node_sets(node, spec, logdir) | (overrides if overrides is not None else {})).items():
         args += ["-p", f"{k}:={v}"]
     return args
 
@@ -403,8 +406,11 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                     penv[REALTIME_ENV] += ":" + ",".join(map(str, cpus))
             if spec.gc_mode is not None:
                 penv[GC_ENV] = spec.gc_mode
-            procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
-                                           start_new_session=True)
+            # Entry points take SIGINT/SIGTERM once they can (fjm_control/ros/entry.py); the idle
+            # readers are plain modules.
+            with stop_signals_held() if name in EXECUTABLES else contextlib.nullcontext():
+                procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
+                                               start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
             f"nodes {', '.join(procs)}; logs in {logdir}")
 

@@ -178,7 +178,8 @@ class PlantSimNode(Node):
         self.get_logger().info(f"plant_sim stopping: {summary}")
         if self.stats_file:
             with open(self.stats_file, "w") as f:
-                json.dump({**summary, "watchdog_trips": list(self.core.trips.log)}, f)
+                json.dump({**summary, "watchdog_trips": list(self.core.trips.log),
+                           "tick_gaps": self.stats.tick_gaps(), "command_gaps": list(self.stats.command_gaps)}, f)
 
 
 class _Loop:

@@ -46,6 +46,23 @@ def test_rate_and_jitter_come_from_the_tick_times():
     assert t["jitter_us"]["max"] == pytest.approx(500.0) and t["jitter_us"]["p50"] == pytest.approx(0.0, abs=1e-6)
 
 
+def test_tick_gaps_list_each_interval_past_the_threshold_with_the_tick_that_ended_it():
+    s = LoopStats(1e-3)
+    assert s.tick_gaps() == []
+    for t in (0.0, 1e-3, 0.5, 0.501, 0.52, 1.6):
+        s.ticked(t)
+    assert s.tick_gaps() == [[0.5, pytest.approx(0.499)], [1.6, pytest.approx(1.08)]]
+    assert s.tick_gaps(above=1.0) == [[1.6, pytest.approx(1.08)]]
+
+
+def test_command_gaps_list_each_silence_between_arrivals_past_the_threshold():
+    s = LoopStats(1e-3)
+    s.published(1, 0.0)
+    for ns, t in ((1, 0.001), (2, 0.002), (7, 0.5), (8, 0.51), (99, 0.6)):
+        s.answered(ns, t)
+    assert list(s.command_gaps) == [[0.5, pytest.approx(0.498)], [0.6, pytest.approx(0.09)]]
+
+
 def test_sent_samples_time_each_answer_once_and_count_those_past_the_threshold():
     s = SentSamples(warn_above=0.002, keep=3)
     assert s.newest_ns() is None and s.answered(1, 0.0) is None

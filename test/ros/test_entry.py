@@ -11,6 +11,8 @@ import time
 import pytest
 from rosgraph import BIN, env_for, new_domain
 
+from fjm_control.ros.entry import stop_signals_held
+
 SELF_INTERRUPTING = textwrap.dedent("""
     import os, signal
     os.kill(os.getpid(), signal.SIGINT)
@@ -48,20 +50,21 @@ def test_every_node_executable_goes_through_the_entry_module():
         assert f"from fjm_control.ros.entry import {exe}" in (BIN / exe).read_text(), exe
 
 
-@pytest.mark.parametrize("delay", [0.1, 0.3, 0.6, 0.9, 1.2, 2.5])
+@pytest.mark.parametrize("delay", [0.0, 0.05, 0.1, 0.3, 0.6, 0.9, 1.2, 2.5])
 def test_sigint_at_any_moment_of_start_up_ends_the_node_cleanly(tmp_path, delay):
-    """The node stops; cleanly (0) once the interpreter runs the entry point. On a loaded machine
-    an early signal can land before that, in the interpreter's own start-up (its site import, or
-    the venv's re-exec), which no code of the node can catch: then it dies of the signal at once."""
+    """Started as ``fjm run`` starts a node (stop signals held until the entry point takes them),
+    a SIGINT at any moment of start-up ends it cleanly (0). Without the hold, a signal in the
+    interpreter's own start-up can end it with a traceback or, rarely, be lost in CPython's import
+    callbacks (docs: fjm_control/ros/entry.py), which no code of the node can prevent."""
     env = env_for(new_domain(), tmp_path)
-    p = subprocess.Popen([str(BIN / "zvdd_shaper")], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                         text=True)
+    with stop_signals_held():
+        p = subprocess.Popen([str(BIN / "zvdd_shaper")], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     try:
-        out, _ = p.communicate(timeout=20)
+        out, _ = p.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         p.kill()
-        raise AssertionError(f"still running 20 s after a SIGINT {delay} s into start-up:\n{p.communicate()[0]}")
-    before_python = p.returncode == -signal.SIGINT or "init_import_site" in out
-    assert p.returncode == 0 or before_python, out
+        raise AssertionError(f"still running 60 s after a SIGINT {delay} s into start-up:\n{p.communicate()[0]}")
+    assert p.returncode == 0, (p.returncode, out)
