@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import pathlib
-import signal
 import subprocess
 import sys
 import tempfile
@@ -24,6 +23,7 @@ import tempfile
 from fjm_control.core.graph import sample_readers
 from fjm_control.offline.delay_margin import CRITERION, delay_margin
 from fjm_control.ros.entry import stop_signals_held
+from fjm_control.tools.run import stop_all
 from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
 
 DELAYS_MS = (0.0, 2.0, 4.0, 6.0, 8.0)
@@ -75,15 +75,7 @@ def _across(hosts: TwoHosts, tmp: pathlib.Path, envs: dict, scheme: str, duratio
                                                   stdout=logs["plant_sim"], stderr=subprocess.STDOUT)
         result = _fjm_run(hosts.ctl.command([]), envs["ctl"], scheme, duration, ["--plant", "external"])
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_all(procs)
         for f in logs.values():
             f.close()
     return result, json.loads(stats.read_text()) if stats.exists() else {}

@@ -374,6 +374,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
                                                            graph.dead())
             t_kill, kill_ns = time.monotonic(), time.time_ns()
             graph.kill(victim)
+            dead_ns = time.time_ns()
             assert spin(probe, lambda: victim_gone(rec, victim, t_kill, kill_ns), 60.0), (
                 f"the graph did not settle without {victim}", graph.dead())
             t_restart, restart_ns = time.monotonic(), time.time_ns()
@@ -381,8 +382,13 @@ def test_kill_each_node_then_the_plant(tmp_path):
             others_ok[victim] = {n: c for n, c in graph.dead().items() if n != victim}
             assert others_ok[victim] == {}, f"killing {victim} took down {others_ok[victim]}"
             if victim == "plant_sim":
-                last_old = max(s for s, _, rx in rec.js if rx < t_restart)
-                stale = {k: [s for s in rec.received(k, 0.0, t_restart) if s > last_old] for k in rec.cmds}
+                # A sample is stamped no later than it is sent, so the dead plant sent none stamped
+                # after its death (the probe, on UDP, may not have received its last ones), and
+                # every one it sent is on its grid.
+                grid = min(s for s, _, rx in rec.js if rx < t_restart)
+                last_old = dead_ns
+                stale = {k: [s for s in rec.received(k, 0.0, t_restart) if s > last_old or (s - grid) % DT_NS]
+                         for k in rec.cmds}
                 assert stale == {k: [] for k in rec.cmds}, f"answers to samples never published: {stale}"
             graph.start(victim, *(["-p", "wait_for_subscribers:=4"] if victim == "plant_sim" else []))
             resumed = {"nc_flc": "nc", "zvdd_shaper": "shaped", "pd_flc": "pd", "mixer": "vcmd",
