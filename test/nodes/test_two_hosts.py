@@ -30,6 +30,9 @@ DT_NS = int(round(1e9 / RATE_HZ))
 COMMAND_TIMEOUT_S = 0.003
 MAX_COMMAND_AGE_S = 0.004
 """plant_sim's defaults, set explicitly: the bound below is theirs."""
+HUB_LIMIT_DEG = 0.0
+"""The hub latch off: under load the loop's latency can pass the delay margin and swing the hub
+past 90 deg, and a latched plant would never resume; the latch is tested elsewhere."""
 CLOCK_SLACK_NS = 20_000_000
 """The plant stamps on the system clock and ticks on the monotonic one; 20 ms bounds the two
 drifting apart (500 ppm of slew) over this test's minute."""
@@ -39,6 +42,9 @@ w - command_timeout and answered a sample sent after that - max_command_age; a s
 before the cut is the newest the controllers can answer, so every sample stamped this long
 after the cut reports 0 V (its voltage was chosen at the tick one period before its stamp)."""
 DRIVEN = 250
+REPAIR_NS = 1_000_000_000
+"""The applied voltages are judged up to this long before the end, so that every command behind
+them has reached the probe (a reliable writer repairs a loss within its 0.1 s heartbeat)."""
 CUT_S = 0.5
 PROBE = pathlib.Path(__file__).parents[1] / "link_probe.py"
 
@@ -95,7 +101,8 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
             procs["plant_sim"] = subprocess.Popen(hosts.rig.command(
                 [str(BIN / "plant_sim"), "--ros-args", "-p", f"rate_hz:={RATE_HZ!r}",
                  "-p", f"wait_for_subscribers:={readers}", "-p", f"stats_file:={stats}",
-                 "-p", f"command_timeout:={COMMAND_TIMEOUT_S!r}", "-p", f"max_command_age:={MAX_COMMAND_AGE_S!r}"]),
+                 "-p", f"command_timeout:={COMMAND_TIMEOUT_S!r}", "-p", f"max_command_age:={MAX_COMMAND_AGE_S!r}",
+                 "-p", f"hub_limit_deg:={HUB_LIMIT_DEG!r}"]),
                 env=envs["rig"], stdout=logs["plant_sim"], stderr=subprocess.STDOUT)
             procs["probe"] = subprocess.Popen(hosts.rig.command([sys.executable, str(PROBE)]), env=envs["rig"],
                                               stdout=subprocess.PIPE, stderr=logs["probe"], text=True)
@@ -115,6 +122,9 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
             hosts.restore()
             assert wait(lambda: lines.driven_since(restore_ns) >= DRIVEN, 60), \
                 "control did not resume after the link came back"
+            spin_ns = lines.newest_stamp() + REPAIR_NS
+            wait(lambda: lines.newest_stamp() >= spin_ns, 30)
+            judged_ns = spin_ns - REPAIR_NS
         finally:
             for name in ("fjm_run", "plant_sim", "probe"):
                 p = procs.get(name)
@@ -138,7 +148,8 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
     held = [s for s, e, rx in samples if s > cut_ns and rx < restore_ns and e != 0.0]
     last_held_ms = (max(held) - cut_ns) * 1e-6 if held else 0.0
 
-    after = [(s, e) for s, e, rx in samples if rx > restore_ns and e != 0.0]
+    after = [(s, e) for s, e, rx in samples if restore_ns + DT_NS < s <= judged_ns and e != 0.0]
+    assert after, "no voltage applied on a sample stamped after the restore"
     old = {v for s, v, _ in commands if s <= cut_ns}
     fresh = {v for s, v, _ in commands if s > cut_ns}
     stale_applied = [(s, e) for s, e in after if e in old and e not in fresh]
@@ -148,5 +159,5 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
     plant = json.loads(stats.read_text())
     print(f"\ntwo hosts: last voltage applied {last_held_ms:.1f} ms after the cut "
           f"(bound {ZERO_AFTER_NS * 1e-6:.0f} ms); {len(during)} samples at 0 V while cut; "
-          f"first driven sample {(after[0][0] - restore_ns) * 1e-6:.1f} ms after the restore; "
+          f"first driven sample stamped {(after[0][0] - restore_ns) * 1e-6:.1f} ms after the restore; "
           f"plant: {plant['bad_input']}, watchdog {plant['watchdog']}, latency {plant.get('latency_us')}")
