@@ -71,6 +71,11 @@ class Lines:
     def driven_since(self, rx_ns: int) -> int:
         return sum(1 for _, e, rx in list(self.samples) if rx > rx_ns and e != 0.0)
 
+    def driven_stamped_after(self, ns: int) -> int:
+        """Samples with a voltage applied whose sample before was stamped after ``ns``: the plant
+        chose that voltage after ``ns`` (a loaded plant runs behind its stamps, never ahead)."""
+        return sum(1 for s, e, _ in list(self.samples) if s > ns + DT_NS and e != 0.0)
+
     def newest_stamp(self) -> int:
         s = list(self.samples)
         return s[-1][0] if s else 0
@@ -120,7 +125,7 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
                 "the plant stopped publishing while the link was down"
             restore_ns = time.time_ns()
             hosts.restore()
-            assert wait(lambda: lines.driven_since(restore_ns) >= DRIVEN, 60), \
+            assert wait(lambda: lines.driven_stamped_after(restore_ns) >= DRIVEN, 60), \
                 "control did not resume after the link came back"
             spin_ns = lines.newest_stamp() + REPAIR_NS
             wait(lambda: lines.newest_stamp() >= spin_ns, 30)
