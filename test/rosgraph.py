@@ -13,6 +13,7 @@ import sys
 import time
 
 from fjm_control.tools.run import PROFILE, config_file
+from fjm_control.tools.shm import clean_shm, shm_entries, shm_in_use
 
 os.environ.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(config_file(PROFILE, ".xml")))
 """Every process and in-test node gets fjm's Fast DDS profile, as under ``fjm run``."""
@@ -162,42 +163,3 @@ class Probe:
         self.rclpy.shutdown(context=self.context)
 
 
-SHM = pathlib.Path("/dev/shm")
-SHM_PREFIXES = ("fastdds_", "fastrtps_", "sem.fastdds_", "sem.fastrtps_")
-
-
-def shm_entries() -> set[str]:
-    """Fast DDS shared-memory files (segments, their locks and semaphores) in /dev/shm now."""
-    try:
-        return {n for n in os.listdir(SHM) if n.startswith(SHM_PREFIXES)}
-    except FileNotFoundError:
-        return set()
-
-
-def shm_in_use() -> set[str]:
-    """Names of /dev/shm files some live process holds open or mapped."""
-    used: set[str] = set()
-    for proc in pathlib.Path("/proc").iterdir():
-        if not proc.name.isdigit():
-            continue
-        try:
-            for fd in (proc / "fd").iterdir():
-                target = os.readlink(fd)
-                if target.startswith("/dev/shm/"):
-                    used.add(target[9:].removesuffix(" (deleted)"))
-            for line in (proc / "maps").read_text().splitlines():
-                i = line.find("/dev/shm/")
-                if i >= 0:
-                    used.add(line[i + 9:].removesuffix(" (deleted)"))
-        except (OSError, ValueError):
-            continue
-    return used
-
-
-def clean_shm(before: set[str]) -> list[str]:
-    """Remove the Fast DDS files that appeared since ``before`` and that no live process uses
-    (what this run's processes left behind); never one that existed before. The names removed."""
-    gone = sorted(shm_entries() - before - shm_in_use())
-    for name in gone:
-        (SHM / name).unlink(missing_ok=True)
-    return gone

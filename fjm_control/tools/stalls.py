@@ -56,6 +56,7 @@ from typing import Callable
 from fjm_control.core.graph import SAMPLE_READERS
 from fjm_plant_sim.stats import GAP_S
 from fjm_control.ros.entry import stop_signals_held
+from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.run import TRANSPORTS, RunSpec, command, node_args, ros_env, stop_all
 
 SCHEME = "pd_flc_flc"
@@ -310,6 +311,7 @@ def measure(spec: StallSpec, step: Callable[[float], object] = lambda s: None,
     with its planned seconds. RuntimeError if the plant dies or writes no statistics."""
     logdir = logdir if logdir is not None else pathlib.Path(tempfile.mkdtemp(prefix=f"fjm_stalls_{spec.transport}_"))
     logdir.mkdir(parents=True, exist_ok=True)
+    shm_before = shm_entries()
     graph = KillGraph(spec, logdir)
     kills: list[Kill] = []
     crashed: list[dict] = []
@@ -343,6 +345,7 @@ def measure(spec: StallSpec, step: Callable[[float], object] = lambda s: None,
     finally:
         codes = graph.stop()
         cleaned = shm_clean(graph.env)
+        removed = clean_shm(shm_before)
     stats_path = logdir / "plant_stats.json"
     if not stats_path.exists():
         raise RuntimeError(f"plant_sim wrote no statistics (exit {codes.get('plant_sim')}):\n"
@@ -354,7 +357,7 @@ def measure(spec: StallSpec, step: Callable[[float], object] = lambda s: None,
     out |= {"transport": spec.transport, "rate_hz": stats.get("rate_hz"), "samples": stats.get("samples"),
             "latency_us": stats.get("latency_us"), "jitter_us": stats.get("jitter_us"),
             "watchdog_trips": stats["watchdog"]["trips"],
-            "crashed": crashed, "exit_codes": codes, "shm_clean": cleaned,
+            "crashed": crashed, "exit_codes": codes, "shm_clean": cleaned, "shm_removed": removed,
             "wall_s": time.monotonic() - t0, "logs": str(logdir)}
     return out
 
