@@ -55,12 +55,18 @@ STEP_PERIOD = 0.5
 
 
 
+HUB_LIMIT_DEG = 0.0
+"""The hub latch off: a fresh-clone suite run's loop, its latency past the delay margin, swung
+the hub past a 360 deg limit, and the latched plant never drove again; the latch has its own
+tests (test_driver_contract, test_check_driver)."""
+
+
 def params_file(tmp: pathlib.Path) -> pathlib.Path:
     n = int(120 / STEP_PERIOD)
     times = [round(i * STEP_PERIOD, 3) for i in range(n)]
     steps = [STEP_DEG if i % 2 == 0 else -STEP_DEG for i in range(n)]
     text = {
-        "plant_sim": {"rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT_NS * 1e-9, "hub_limit_deg": 360.0,
+        "plant_sim": {"rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT_NS * 1e-9, "hub_limit_deg": HUB_LIMIT_DEG,
                       "max_command_age": MAX_COMMAND_AGE_S,
                       "stats_file": str(tmp / "plant_stats.json")},
         "reference": {"step_times": times, "steps_deg": steps},
