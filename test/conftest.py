@@ -11,7 +11,8 @@ import pytest
 from fjm_control.offline.free_oscillation import ModeEstimate, identify_mode
 from fjm_control.offline.model_mode import ModelMode, model_mode
 from identify_cases import recorded
-from rosgraph import clean_shm, env_for, new_domain, shm_entries
+from fjm_control.tools.shm import clean_shm, shm_entries
+from rosgraph import env_for, new_domain
 
 ROS_DIRS = ("ros", "nodes")
 """Layers whose every test starts ROS processes or rclpy nodes. Elsewhere a module that does says

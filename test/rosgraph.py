@@ -13,7 +13,6 @@ import sys
 import time
 
 from fjm_control.tools.run import PROFILE, config_file
-from fjm_control.tools.shm import clean_shm, shm_entries, shm_in_use
 
 os.environ.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(config_file(PROFILE, ".xml")))
 """Every process and in-test node gets fjm's Fast DDS profile, as under ``fjm run``."""

@@ -30,7 +30,8 @@ import time
 
 import psutil
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain, shm_in_use, stop_processes, udp_env
+from fjm_control.tools.shm import shm_in_use
+from rosgraph import BIN, Probe, env_for, new_domain, stop_processes, udp_env
 
 
 
