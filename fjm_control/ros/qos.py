@@ -40,3 +40,11 @@ RUN_RECORDER_QOS = QoSProfile(
 )
 """Joint states as ``fjm run`` reads them in its own process: reliable, with 5 s of reader
 history at 1 kHz, since that process also starts, polls and stops the nodes."""
+
+ROSOUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""``/rosout`` as read by :class:`fjm_control.ros.first_call.HeardNodes`: compatible with rcl's
+publisher (reliable, transient-local, 1000 deep), so records logged before the reader matched
+still arrive (rcl keeps them 10 s)."""

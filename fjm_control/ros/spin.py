@@ -126,7 +126,9 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: str) -> int:
     """Init rclpy with ``args``, stop on SIGINT/SIGTERM (also one received before, see
     :mod:`fjm_control.ros.entry`), build the nodes, apply the real-time request of the environment,
-    spin them together until a signal or a node is ``finished``, then destroy them and shut down.
+    log ``ready`` from each (a client's proof that the process has matched it, see
+    :mod:`fjm_control.ros.first_call`), spin them together until a signal or a node is
+    ``finished``, then destroy them and shut down.
 
     Returns 0, or 2 when a parameter file cannot be read, the ROS arguments cannot be parsed or
     a node refuses its parameters (``prog: message`` on stderr). Overrides that name no parameter
@@ -158,6 +160,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
             return 2
         for node in nodes:
             warn_unknown_overrides(node)
+            node.get_logger().info("ready")
         for refused in realtime.from_environment():
             nodes[0].get_logger().warning(f"real-time request refused: {refused}")
         spin_nodes(nodes, stop)

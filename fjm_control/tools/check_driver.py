@@ -75,6 +75,7 @@ class CheckerNode:
         self.Trigger = Trigger
         self.node = rclpy.create_node("fjm_check_driver", context=context)
         self.samples: list[Sample] = []
+        self.received = 0
         self.stamps: deque[Any] = deque(maxlen=STAMPS_KEPT)
         self.gen: Generator | None = None
         self.done = False
@@ -101,6 +102,7 @@ class CheckerNode:
 
     def on_sample(self, msg: Any) -> None:
         rx = time.monotonic_ns()
+        self.received += 1
         st = msg.header.stamp
         s = Sample(st.sec * 1_000_000_000 + st.nanosec, rx, tuple(msg.name), tuple(msg.position),
                    tuple(msg.velocity), tuple(msg.effort))
@@ -182,15 +184,23 @@ class _RosContext(Context):
         return out
 
 
-def read_parameters(checker: CheckerNode, node: str, spin: Callable,
+def parameter_client(checker: CheckerNode, node: str) -> Any:
+    """A client of ``node``'s ``get_parameters``; make it before :meth:`CheckerNode.listen` so that
+    the driver's first sample shows it has matched the client too (:mod:`fjm_control.ros.first_call`)."""
+    from rcl_interfaces.srv import GetParameters
+
+    return checker.node.create_client(GetParameters, f"{node}/get_parameters")
+
+
+def read_parameters(checker: CheckerNode, cli: Any, spin: Callable,
                     timeout: float = 3.0) -> dict[str, float]:
-    """The driver's declared :data:`PARAMETERS` that are numbers, through its parameter service."""
+    """The driver's declared :data:`PARAMETERS` that are numbers, through the parameter client
+    ``cli`` (asked once the service is ready and a sample has come); the client is destroyed."""
     from rcl_interfaces.msg import ParameterType
     from rcl_interfaces.srv import GetParameters
 
-    cli = checker.node.create_client(GetParameters, f"{node}/get_parameters")
     try:
-        if not spin(cli.service_is_ready, timeout):
+        if not spin(lambda: cli.service_is_ready() and checker.received > 0, timeout):
             return {}
         fut = cli.call_async(GetParameters.Request(names=list(PARAMETERS)))
         if not spin(fut.done, timeout) or fut.result() is None:
@@ -242,12 +252,13 @@ def run(options: argparse.Namespace, log: Callable[[str], None] = print) -> tupl
                                 "driver to check"}
         graph = graph_verdict(pubs, subs)
         node = pubs[0][0]
+        params = parameter_client(checker, node)
         checker.listen(reliable=pubs[0][2] == "RELIABLE")
         others = checker.ctx.other_commanders()
         if others and not options.passive:
             return 2, {"error": f"refusing to command the motor: {', '.join(others)} also publish "
                                 f"{VOLTAGE_CMD}; stop them (or use --passive)"}
-        declared = read_parameters(checker, node, spin)
+        declared = read_parameters(checker, params, spin)
         contract = contract_from(declared, options)
         log(f"fjm check-driver: {node}, listening {contract.passive_s:g} s"
             + ("" if contract.move else " (passive: the motor is not moved)")

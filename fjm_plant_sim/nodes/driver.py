@@ -266,6 +266,9 @@ def main(argv: list[str] | None = None, *, device_cls: type[Device] | None = Non
             if node.trigger_configure() != SUCCESS or node.trigger_activate() != SUCCESS:
                 node.destroy_node()
                 raise ValueError("configure or activate failed (see the log above)")
+        else:
+            node.get_logger().info("unconfigured (autostart false): waiting for the lifecycle's "
+                                   "configure and activate")
         return node
 
     return run_node(factory, argv)

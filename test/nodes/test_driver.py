@@ -36,17 +36,24 @@ def log_of(tmp_path):
 
 
 class Bench:
-    """A probe that records the driver's samples and, while ``volts`` is set, answers each."""
+    """A probe that records the driver's samples, while ``volts`` is set answers each, and drives
+    the lifecycle through its services (first called once the driver is heard on ``/rosout``,
+    see :mod:`fjm_control.ros.first_call`)."""
 
     def __init__(self, domain):
+        from lifecycle_msgs.srv import ChangeState, GetState
         from sensor_msgs.msg import JointState
 
         from fjm_control.core.messages import stamp_ns
         from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
+        from fjm_control.ros.first_call import HeardNodes
         from fjm_control.ros.messages import hub_message
         from fjm_control.ros.qos import LOOP_QOS
 
         self.probe = Probe(domain)
+        self.clients = {srv: self.probe.node.create_client(srv, f"/fjm_driver/{name}")
+                        for srv, name in ((GetState, "get_state"), (ChangeState, "change_state"))}
+        self.heard = HeardNodes(self.probe.node)
         self.samples = []
         self.volts = None
         pub = self.probe.node.create_publisher(JointState, VOLTAGE_CMD, LOOP_QOS)
@@ -62,24 +69,24 @@ class Bench:
         want = len(self.samples) + n
         return self.probe.spin_until(lambda: len(self.samples) >= want, timeout)
 
-    def call(self, srv_type, name, request, timeout=10.0):
-        cli = self.probe.node.create_client(srv_type, name)
-        assert self.probe.spin_until(cli.service_is_ready, 20.0), name
+    def call(self, srv_type, request, timeout=10.0):
+        cli = self.clients[srv_type]
+        assert self.probe.spin_until(lambda: cli.service_is_ready() and "fjm_driver" in self.heard,
+                                     20.0), (cli.srv_name, cli.service_is_ready())
         fut = cli.call_async(request)
-        assert self.probe.spin_until(fut.done, timeout), name
+        assert self.probe.spin_until(fut.done, timeout), cli.srv_name
         return fut.result()
 
     def state(self):
         from lifecycle_msgs.srv import GetState
 
-        return self.call(GetState, "/fjm_driver/get_state", GetState.Request()).current_state.label
+        return self.call(GetState, GetState.Request()).current_state.label
 
     def transition(self, label):
         from lifecycle_msgs.msg import Transition
         from lifecycle_msgs.srv import ChangeState
 
-        return self.call(ChangeState, "/fjm_driver/change_state",
-                         ChangeState.Request(transition=Transition(label=label))).success
+        return self.call(ChangeState, ChangeState.Request(transition=Transition(label=label))).success
 
     def close(self):
         self.probe.close()

@@ -717,9 +717,15 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
 
 
 def test_reference_survives_malformed_samples(graph, tmp_path):
-    """The reference anchors its schedule to the first usable sample, whatever came before it."""
+    """The reference anchors its schedule to the first usable sample, whatever came before it.
+    Its parameter service is the ping that shows each burst was taken. The first ping waits until
+    the reference is heard on /rosout, so its answer arrives (fjm_control.ros.first_call); that
+    the request arrived shows the reference has matched the sample writer, made before the ping's
+    own writer, so no malformed sample is sent before it can be read."""
     JointState, Float64MultiArray = ros()
     from rcl_interfaces.srv import GetParameters
+
+    from fjm_control.ros.first_call import HeardNodes
 
     probe, procs = graph
     node = probe.node
@@ -728,9 +734,12 @@ def test_reference_survives_malformed_samples(graph, tmp_path):
     node.create_subscription(Float64MultiArray, REFERENCE, lambda m: schedules.append(list(m.data)),
                              LATCHED_QOS)
     ping = node.create_client(GetParameters, "/reference/get_parameters")
+    heard = HeardNodes(node)
     procs.start("reference", "reference")
-    assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and ping.service_is_ready(), 30.0)
-    probe.spin_until(lambda: False, 0.5)
+    assert probe.spin_until(lambda: pub.get_subscription_count() >= 1 and ping.service_is_ready()
+                            and "reference" in heard, 30.0)
+    first = ping.call_async(GetParameters.Request(names=["start_delay"]))
+    assert probe.spin_until(first.done, ANSWER_TIMEOUT), "the first ping was not answered"
     state = {"n_bad": 0}
     sent = collections.Counter()
     last = wall_ns()

@@ -226,11 +226,10 @@ def _pd_flc_probe(probe, outputs):
     return send
 
 
-def _set_params(probe, node, **values):
+def _set_params(probe, cli, **values):
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
 
-    cli = probe.node.create_client(SetParameters, f"/{node}/set_parameters")
     assert probe.spin_until(cli.service_is_ready, 20.0)
     req = SetParameters.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
     fut = cli.call_async(req)
@@ -239,9 +238,14 @@ def _set_params(probe, node, **values):
 
 
 def test_live_retune_takes_effect_at_the_next_sample_and_bad_values_are_refused(domain, tmp_path):
+    """The parameter client is made before the output reader, so pd_flc's first answer proves
+    that pd_flc has matched it too (fjm_control.ros.first_call)."""
+    from rcl_interfaces.srv import SetParameters
+
     env = env_for(domain, tmp_path)
     probe = Probe(domain)
     outputs = {}
+    cli = probe.node.create_client(SetParameters, "/pd_flc/set_parameters")
     try:
         with processes(env, tmp_path, ("pd_flc", [])):
             send = _pd_flc_probe(probe, outputs)
@@ -252,15 +256,15 @@ def test_live_retune_takes_effect_at_the_next_sample_and_bad_values_are_refused(
                 k += 1
             assert outputs, "pd_flc never answered"
             u0 = outputs[max(outputs)]
-            res = _set_params(probe, "pd_flc", k3=-492.5)
+            res = _set_params(probe, cli, k3=-492.5)
             assert res[0].successful
             send(k)
             assert probe.spin_until(lambda: k in outputs, 5.0)
             assert outputs[k] == pytest.approx(u0 / 2, rel=1e-12)
-            bad = _set_params(probe, "pd_flc", k1=1e9)
+            bad = _set_params(probe, cli, k1=1e9)
             assert not bad[0].successful
             assert "k1" in bad[0].reason and "1e+06" in bad[0].reason.replace("1000000.0", "1e+06")
-            bad = _set_params(probe, "pd_flc", rate="psychic")
+            bad = _set_params(probe, cli, rate="psychic")
             assert not bad[0].successful and "rate" in bad[0].reason
             send(k + 1)
             assert probe.spin_until(lambda: k + 1 in outputs, 5.0)
