@@ -196,7 +196,7 @@ class LoopStats:
         out: dict = {}
         if len(self.tick_s) > 2:
             ticks = np.asarray(self.tick_s)
-            out["rate_hz"] = (len(ticks) - 1) / (ticks[-1] - ticks[0])
+            out["rate_hz"] = float((len(ticks) - 1) / (ticks[-1] - ticks[0]))
             out["jitter_us"] = _percentiles(np.abs(np.diff(ticks) - self.dt) * 1e6)
         if self.latency_s:
             out["latency_us"] = _percentiles(np.asarray(self.latency_s) * 1e6)
