@@ -25,6 +25,7 @@ from sensor_msgs.msg import JointState
 from fjm_control.core.mixer import Mixer, MixerConfig
 from fjm_control.core.messages import BadMessage, check_lead, read_command, read_stamp
 from fjm_control.core.topics import CMD_PREFIX, VOLTAGE_CMD
+from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
@@ -45,15 +46,21 @@ class MixerNode(Node):
             "stats_file", "", ParameterDescriptor(description="write the input counts there as JSON on exit",
                                                   read_only=True)).value)
         self.pub = self.create_publisher(JointState, VOLTAGE_CMD, PUBLISH_QOS)
+        self.trace = HopTrace("mixer")
+        self._in_marks = {name: self.trace.kind(f"in:{name}") for name in inputs}
+        self._marks = (self.trace.kind("pub"), self.trace.kind("sent"))
         for name in inputs:
             self.create_subscription(JointState, CMD_PREFIX + name,
                                      lambda msg, n=name: self.on_input(n, msg), LOOP_QOS)
         self.get_logger().info(f"mixer: inputs {inputs}, limit {c.voltage_limit:g} V")
 
     def on_input(self, name: str, msg: JointState) -> None:
+        t_in = time.monotonic_ns() if self.trace.on else 0
         try:
             v = read_command(msg)
             ns = read_stamp(msg.header.stamp)
+            if self.trace.on:
+                self.trace.mark_at(self._in_marks[name], ns, t_in)
             check_lead(ns, self.get_clock().now().nanoseconds)
             if not self.mixer.in_order(name, ns):
                 raise BadMessage("stamp going backwards")
@@ -74,6 +81,7 @@ class MixerNode(Node):
         if self.stats_file:
             with open(self.stats_file, "w") as f:
                 json.dump({"commands": self.published, "inputs": counts}, f)
+        self.trace.save()
 
     def publish(self, ready: list) -> None:
         for ns, volts, _used in ready:
@@ -81,7 +89,11 @@ class MixerNode(Node):
             set_stamp_ns(out.header.stamp, ns)
             out.name = ["hub"]
             out.effort = [volts]
+            if self.trace.on:
+                self.trace.mark(self._marks[0], ns)
             self.pub.publish(out)
+            if self.trace.on:
+                self.trace.mark(self._marks[1], ns)
             self.published += 1
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -11,6 +12,7 @@ from std_msgs.msg import Float64MultiArray
 from fjm_control.core.messages import BadMessage, check_lead, read_joint_state, read_schedule, read_stamp
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.topics import JOINT_STATES, REFERENCE
+from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter
 from fjm_control.ros.qos import LATCHED_QOS, LOOP_QOS, PUBLISH_QOS
 
@@ -42,6 +44,8 @@ class SampleDriven(Node):
         self._last_ns: int | None = None
         self._last_out: JointState | None = None
         self._waiting: list[tuple[int, JointState, tuple[float, float, float, float]]] = []
+        self.trace = HopTrace(name)
+        self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         self.create_subscription(JointState, JOINT_STATES, self.on_sample, LOOP_QOS)
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float | None:
@@ -70,6 +74,7 @@ class SampleDriven(Node):
         self.retry_pending()
 
     def on_sample(self, msg: JointState) -> None:
+        t_in = time.monotonic_ns() if self.trace.on else 0
         try:
             state = read_joint_state(msg)
             ns = read_stamp(msg.header.stamp)
@@ -77,6 +82,8 @@ class SampleDriven(Node):
         except BadMessage as exc:
             self.bad(str(exc))
             return
+        if self.trace.on:
+            self.trace.mark_at(self._marks[0], ns, t_in)
         last = self._waiting[-1][0] if self._waiting else self._last_ns
         if last is not None and ns <= last:
             if ns == self._last_ns and self._last_out is not None:
@@ -115,9 +122,14 @@ class SampleDriven(Node):
             out.name = ["hub"]
             setattr(out, self.output_field, [value])
             self._last_out = out
+            if self.trace.on:
+                self.trace.mark(self._marks[1], ns)
             self.pub.publish(out)
+            if self.trace.on:
+                self.trace.mark(self._marks[2], ns)
             self.answered += 1
 
     def on_exit(self) -> None:
         self.get_logger().info(f"{self.get_name()} stopping: {self.answered} samples answered, "
                                f"bad input totals {self.bad.report()}")
+        self.trace.save()

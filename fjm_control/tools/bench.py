@@ -58,17 +58,35 @@ rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.
   restart, not counted: the replacement is on the path), ``lead_stalls`` (before the first
   kill), ``resumed_s_max`` (restart -> commands arriving), ``unresumed``, ``latency_us``
   (whole run), ``per_kill``, ``crashed``, ``logs``.
+
+(g) One host against two (network namespaces), and a command-delay sweep
+(:mod:`fjm_control.tools.link_bench`): ``link.*``.
+
+(h) Recorded real-time runs of every scheme, judged against the offline one-sample response
+(:mod:`fjm_control.tools.loop_targets`): ``recorded.<scheme>.{runs,off,reference}``.
+
+(i) The hop budget: separate processes without and with a recorder, every node tracing its marks
+(:mod:`fjm_control.tools.hops`): ``hops.<case>.budget.segments.<segment>.{p50,p99,tail}`` (µs),
+``hops.<case>.loop`` (the loop figures of (c)).
+
+Then issue 10's targets beside what the run measured (:data:`fjm_control.tools.loop_targets.TARGETS`).
+The live configurations with a recorder (``*_bag``) add ``bag`` (``fjm run``'s bag summary);
+``separate_bag_busy`` runs beside two ``yes > /dev/null`` at normal priority.
+``--only PART,...`` runs some parts: ``core`` (a, b), ``graph`` (c-e), ``stalls``, ``link``,
+``recorded``, ``hops``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
+import subprocess
 import sys
 import time
 import warnings
-from typing import Callable
+from typing import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +94,9 @@ import numpy as np
 from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
+from fjm_control.tools.loop_targets import (GRAPH_SCHEME, RECORDED_S, bench_recorded, recorded_table,
+                                            targets_table)
+from fjm_control.tools.hops import bench_hops, hops_table
 from fjm_control.tools.progress import bar
 from fjm_control.tools.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
 
@@ -99,22 +120,30 @@ class Settings:
     stall_kills: int
     link_s: float = 10.0
     link_delays_ms: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0)
+    recorded_runs: int = 20
+    hops_s: float = 30.0
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
-                graph_s=30.0, scale_s=10.0, variants=("separate", "separate_udp", "separate_timer_clock",
+                graph_s=60.0, scale_s=10.0, variants=("separate", "separate_bag", "separate_bag_busy",
+                                                      "separate_udp", "separate_timer_clock",
                                                       "separate_realtime",
                                                       "separate_gc_freeze",
                                                       "separate_realtime_gc_freeze",
                                                       "separate_realtime_pinned", "composed",
-                                                      "composed_realtime"), stall_kills=20)
+                                                      "composed_bag", "composed_realtime"), stall_kills=20)
 QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
-                 graph_s=3.0, scale_s=2.0, variants=("separate", "composed"), stall_kills=4,
-                 link_s=2.0, link_delays_ms=(4.0,))
+                 graph_s=3.0, scale_s=2.0, variants=("separate", "separate_bag", "composed"), stall_kills=4,
+                 link_s=2.0, link_delays_ms=(4.0,), recorded_runs=1, hops_s=3.0)
 
-GRAPH_SCHEME = "pd_flc_flc"
+PARTS = ("core", "graph", "stalls", "link", "recorded", "hops")
+"""What ``--only`` selects: (a)-(b), (c)-(e), (f), (g), (h), (i)."""
+HOP_CASES: dict[str, dict] = {"separate": {}, "separate_bag": {"bag": True}}
+"""Part (i)'s traced runs (:func:`_live` settings)."""
 VARIANTS: dict[str, dict] = {
     "separate": {},
+    "separate_bag": {"bag": True},
+    "separate_bag_busy": {"bag": True, "busy": 2},
     "separate_timer_clock": {"plant_params": {"sample_clock": "timer"}},
     "separate_realtime": {"realtime": True},
     "separate_gc_freeze": {"gc_mode": "freeze"},
@@ -123,6 +152,7 @@ VARIANTS: dict[str, dict] = {
     "separate_udp": {"transport": "udp"},
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
+    "composed_bag": {"composed": True, "bag": True},
 }
 """Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields)."""
 RATES_HZ = (1000.0, 2000.0, 5000.0)
@@ -281,10 +311,23 @@ def graph_figures(result: dict) -> dict:
         "watchdog_zero_total": p.get("watchdog_zero"),
         "cpu_pct": cpu, "cpu_pct_total": sum(cpu.values()) if cpu else None,
         "response": result["schemes"][GRAPH_SCHEME],
+        **({"bag": r["bag"]} if "bag" in r else {}),
     }
 
 
-def _live(duration: float, plant_params: dict | None = None, **kw) -> dict:
+@contextlib.contextmanager
+def busy_loops(n: int) -> Iterator[None]:
+    """``n`` processes of ``yes > /dev/null`` at normal priority meanwhile (each keeps a core busy)."""
+    procs = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+
+
+def _live(duration: float, plant_params: dict | None = None, bag: bool = False, busy: int = 0, **kw) -> dict:
     import pathlib
     import tempfile
 
@@ -296,7 +339,10 @@ def _live(duration: float, plant_params: dict | None = None, **kw) -> dict:
             f.write_text("plant_sim:\n  ros__parameters:\n" +
                          "".join(f"    {k}: {v}\n" for k, v in plant_params.items()))
             kw["extra_params"] = (f,)
-        return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
+        if bag:
+            kw["bag"] = pathlib.Path(tmp) / "bag"
+        with busy_loops(busy):
+            return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
 
 
 def bench_graph(cfg: Settings, step: Callable[[float], object] = lambda s: None) -> dict:
@@ -398,45 +444,63 @@ def report(res: dict) -> str:
         from fjm_control.tools.link_bench import link_table
 
         lines += ["", *link_table(res["link"])]
+    if "recorded" in res:
+        lines += ["", *recorded_table(res["recorded"])]
+    if "hops" in res:
+        lines += ["", *hops_table(res["hops"])]
+    if "variants" in res or "recorded" in res:
+        lines += ["", *targets_table(res)]
     return "\n".join(lines).lstrip("\n")
 
 
-def run(quick: bool = False, live: bool = True, show_progress: bool = False, stalls_only: bool = False,
-        link_only: bool = False) -> dict:
-    """Every part (``live=False``: without the ROS graph; ``stalls_only``: part (f) alone;
-    ``link_only``: part (g) alone); the returned dict is what ``--json`` prints.
-    ``show_progress``: a bar on a terminal, in planned seconds."""
-    if (stalls_only or link_only) and not live:
-        raise ValueError("the stall and two-host parts are live ROS graphs: they need live")
-    if stalls_only and link_only:
-        raise ValueError("choose one of stalls_only and link_only")
-    only = stalls_only or link_only
+def run(quick: bool = False, live: bool = True, show_progress: bool = False,
+        only: frozenset[str] | None = None) -> dict:
+    """The parts in ``only`` (:data:`PARTS`; every part if None; ``live=False``: only ``core``);
+    the returned dict is what ``--json`` prints. ``show_progress``: a bar on a terminal, in
+    planned seconds."""
+    parts = frozenset(PARTS) if only is None else frozenset(only)
+    unknown = parts - set(PARTS)
+    if unknown:
+        raise ValueError(f"unknown bench part(s) {', '.join(sorted(unknown))}; known: {', '.join(PARTS)}")
+    if not live:
+        if only is not None and parts - {"core"}:
+            raise ValueError("the graph, stalls, link, recorded and hops parts are live ROS graphs: they need live")
+        parts = frozenset({"core"})
     cfg = QUICK if quick else FULL
     t0 = time.perf_counter()
-    offline_s = 0.0 if only else OFFLINE_PARTS_S * (0.3 if quick else 1.0)
+    offline_s = OFFLINE_PARTS_S * (0.3 if quick else 1.0) if "core" in parts else 0.0
     planned = offline_s
-    if live and not only:
+    if "graph" in parts:
         planned += len(cfg.variants) * (cfg.graph_s + LIVE_OVERHEAD_S)
         planned += (len(RATES_HZ) + len(IDLE_READERS)) * (cfg.scale_s + LIVE_OVERHEAD_S)
-    if live and not link_only:
+    if "stalls" in parts:
         planned += stalls_planned_s(cfg.stall_kills)
-    if live and not stalls_only:
+    if "link" in parts:
         planned += (2 + len(cfg.link_delays_ms)) * (cfg.link_s + LIVE_OVERHEAD_S)
+    if "recorded" in parts:
+        planned += len(SCHEMES) * cfg.recorded_runs * (RECORDED_S + LIVE_OVERHEAD_S)
+    if "hops" in parts:
+        planned += len(HOP_CASES) * (cfg.hops_s + LIVE_OVERHEAD_S)
     with bar(round(planned), "fjm bench", enabled=show_progress, unit="s") as progress:
-        res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "machine": machine()}}
-        if not only:
+        res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "parts": sorted(parts),
+                            "machine": machine()}}
+        if "core" in parts:
             res["fuzzy"] = bench_fuzzy(cfg)
             res["offline"] = bench_offline(cfg)
             progress.update(round(offline_s))
-            if live:
-                res["variants"] = bench_graph(cfg, progress.update)
-                res["graph"] = res["variants"]["separate"]
-                res["composed"] = res["variants"]["composed"]
-                res["scaling"] = bench_scaling(cfg, progress.update)
-        if live and not link_only:
+        if "graph" in parts:
+            res["variants"] = bench_graph(cfg, progress.update)
+            res["graph"] = res["variants"]["separate"]
+            res["composed"] = res["variants"]["composed"]
+            res["scaling"] = bench_scaling(cfg, progress.update)
+        if "stalls" in parts:
             res["stalls"] = bench_stalls(cfg.stall_kills, progress.update)
-        if live and not stalls_only:
+        if "link" in parts:
             res["link"] = bench_link_part(cfg, progress.update)
+        if "recorded" in parts:
+            res["recorded"] = bench_recorded(cfg.recorded_runs, RECORDED_S, progress.update)
+        if "hops" in parts:
+            res["hops"] = bench_hops(cfg.hops_s, HOP_CASES, _live, progress.update)
     res["settings"]["wall_s_total"] = time.perf_counter() - t0
     return res
 
@@ -469,6 +533,14 @@ def machine() -> dict:
             "python": platform.python_version()}
 
 
+def _parts(text: str) -> frozenset[str]:
+    parts = frozenset(p.strip() for p in text.split(",") if p.strip())
+    unknown = parts - set(PARTS)
+    if not parts or unknown:
+        raise argparse.ArgumentTypeError(f"parts are {', '.join(PARTS)}; got {text!r}")
+    return parts
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fjm_control.tools.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true",
@@ -476,18 +548,24 @@ def main(argv: list[str] | None = None) -> int:
                              "no pass/fail on timing")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--no-graph", action="store_true", help="skip the live ROS graph parts")
+    parser.add_argument("--only", type=_parts, default=None, metavar="PART[,PART]",
+                        help=f"only these parts: {', '.join(PARTS)} (core: fuzzy engine and offline loop; "
+                             "graph: live configurations and scaling; stalls: kill -9 per transport; link: "
+                             "two hosts, root; recorded: recorded runs of every scheme; hops: the hop budget)")
     parser.add_argument("--stalls-only", action="store_true",
-                        help="only the stalls after kill -9 per transport (part f; about 4.5 min, --quick 1.5 min)")
+                        help="= --only stalls (about 4.5 min, --quick 1.5 min)")
     parser.add_argument("--link-only", action="store_true",
-                        help="only the two-host part: one host against across a link, and a delay sweep "
-                             "(part g; needs root for the network namespaces)")
+                        help="= --only link (one host against across a link, and a delay sweep; root)")
     args = parser.parse_args(argv)
-    if (args.stalls_only or args.link_only) and args.no_graph:
-        parser.error("--stalls-only and --link-only are live ROS graph parts: not with --no-graph")
-    if args.stalls_only and args.link_only:
-        parser.error("choose one of --stalls-only and --link-only")
-    res = run(quick=args.quick, live=not args.no_graph, show_progress=not args.json, stalls_only=args.stalls_only,
-              link_only=args.link_only)
+    chosen = [p for p, flag in (("stalls", args.stalls_only), ("link", args.link_only)) if flag]
+    if args.only is not None and chosen:
+        parser.error("--only and --stalls-only/--link-only: choose one")
+    if len(chosen) > 1:
+        parser.error("choose one of --stalls-only and --link-only (or --only stalls,link)")
+    only = args.only if args.only is not None else frozenset(chosen) if chosen else None
+    if only is not None and args.no_graph and only - {"core"}:
+        parser.error(f"{', '.join(sorted(only - {'core'}))}: live ROS graph parts, not with --no-graph")
+    res = run(quick=args.quick, live=not args.no_graph, show_progress=not args.json, only=only)
     if args.json:
         json.dump(res, sys.stdout, indent=2, sort_keys=True)
         sys.stdout.write("\n")

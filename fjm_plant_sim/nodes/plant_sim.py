@@ -39,6 +39,7 @@ from std_srvs.srv import Trigger
 
 from fjm_control.core.messages import BadMessage, check_answer_stamp, read_command, read_stamp
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
+from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
@@ -115,6 +116,8 @@ class PlantSimNode(Node):
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
         self._msg = sample_message()
+        self.trace = HopTrace("plant_sim")
+        self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.cmd_sub = self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS)
         self.create_service(Trigger, RESET, self.on_reset)
@@ -140,7 +143,11 @@ class PlantSimNode(Node):
         msg = fill_sample(self._msg, ns, state, held)
         self.stats.published(ns, time.monotonic())
         self.core.published(time.monotonic())
+        if self.trace.on:
+            self.trace.mark(self._marks[1], ns)
         self.pub.publish(msg)
+        if self.trace.on:
+            self.trace.mark(self._marks[2], ns)
         self.stats.counts["samples"] += 1
 
     def log_decision(self) -> None:
@@ -152,9 +159,13 @@ class PlantSimNode(Node):
             self.get_logger().error(hub_trip_message(core.theta, self.config.hub_limit_deg))
 
     def on_command(self, msg: JointState) -> None:
+        t_in = time.monotonic_ns() if self.trace.on else 0
         try:
             volts = read_command(msg)
-            self.loop.on_command(read_stamp(msg.header.stamp), volts)
+            ns = read_stamp(msg.header.stamp)
+            if self.trace.on:
+                self.trace.mark_at(self._marks[0], ns, t_in)
+            self.loop.on_command(ns, volts)
         except BadMessage as exc:
             self.bad(str(exc))
 
@@ -180,6 +191,7 @@ class PlantSimNode(Node):
             with open(self.stats_file, "w") as f:
                 json.dump({**summary, "watchdog_trips": list(self.core.trips.log),
                            "tick_gaps": self.stats.tick_gaps(), "command_gaps": list(self.stats.command_gaps)}, f)
+        self.trace.save()
 
 
 class _Loop:

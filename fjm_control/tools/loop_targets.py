@@ -1,0 +1,194 @@
+"""``fjm bench`` parts (h) and the targets table: recorded runs of each scheme judged against the
+offline one-sample response, and issue 10's targets beside what this run measured.
+
+Part (h) runs ``fjm run --scheme S --duration 4 --bag B`` ``n`` times per scheme in real time, in
+turn, and judges each run's response against the same scheme's offline response with a
+one-sample command delay (the delay margin's reference, :mod:`fjm_control.offline.delay_margin`)
+by overshoot (within 2 points) and maximum deflection (within 1 deg). The targets table reads the
+figures of parts (c), (f) and (h) and is printed with (c) or (h); a case the run did not measure
+reads ``-``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import tempfile
+from typing import Callable
+
+from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.offline.delay_margin import CRITERION, delay_margin
+
+GRAPH_SCHEME = "pd_flc_flc"
+"""The scheme of the bench's live graph and of the targets."""
+RECORDED_S = 4.0
+"""s of response after the step in each recorded run of part (h)."""
+
+
+def _judge(metrics: dict, ref: dict) -> dict:
+    d_os = metrics["overshoot_pct"] - ref["overshoot_pct"]
+    d_def = metrics["max_abs_deflection_deg"] - ref["max_abs_deflection_deg"]
+    ok = (math.isfinite(d_os) and math.isfinite(d_def)
+          and abs(d_os) <= CRITERION.overshoot_pts and abs(d_def) <= CRITERION.max_deflection_deg)
+    return {"overshoot_pct": metrics["overshoot_pct"], "max_abs_deflection_deg": metrics["max_abs_deflection_deg"],
+            "d_overshoot_pts": d_os, "d_max_deflection_deg": d_def, "within": ok}
+
+
+def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[float], object] = lambda s: None,
+                   run_graph: Callable | None = None) -> dict:
+    """Part (h): per scheme, ``n`` recorded real-time runs judged against the offline one-sample
+    response; ``step(seconds)`` after each run. ``run_graph`` is :func:`fjm_control.tools.run.run`
+    unless given (the tests give a stand-in)."""
+    from fjm_control.tools.run import RunSpec
+
+    if run_graph is None:
+        from fjm_control.tools.run import run as run_graph
+    out: dict[str, dict] = {}
+    for scheme in SCHEMES:
+        ref = delay_margin(scheme).rows[0][1]
+        runs = []
+        for _ in range(n):
+            with tempfile.TemporaryDirectory(prefix="fjm_bench_rec_") as tmp:
+                res = run_graph(RunSpec(scheme, duration, bag=pathlib.Path(tmp) / "bag"), log=lambda s: None)
+            bag = res["run"].get("bag", {})
+            plant = res["run"].get("plant", {})
+            runs.append({**_judge(res["schemes"][scheme], ref),
+                         "bag_missing": bag.get("joint_states_missing"),
+                         "latency_us": plant.get("latency_us"), "stale_samples": plant.get("stale_in_control")})
+            step(duration + 10.0)
+        out[scheme] = {"runs": runs, "off": sum(not r["within"] for r in runs),
+                       "reference": {"overshoot_pct": ref["overshoot_pct"],
+                                     "max_abs_deflection_deg": ref["max_abs_deflection_deg"]}}
+    return out
+
+
+def recorded_table(res: dict, duration: float = RECORDED_S) -> list[str]:
+    """Part (h) as text."""
+    lines = [f"Recorded real-time runs, {duration:g} s each (--bag), judged against the offline one-sample "
+             f"response (overshoot within {CRITERION.overshoot_pts:g} pt, max |deflection| within "
+             f"{CRITERION.max_deflection_deg:g} deg)",
+             f"  {'scheme':<11} {'runs':>5} {'off':>4} {'worst d overshoot':>18} {'worst d defl':>13} "
+             f"{'lat p99 max':>12} {'bags short':>11}"]
+    for scheme, r in res.items():
+        runs = r["runs"]
+        if not runs:
+            continue
+        worst_os = max((x["d_overshoot_pts"] for x in runs), key=abs)
+        worst_def = max((x["d_max_deflection_deg"] for x in runs), key=abs)
+        p99 = max((x["latency_us"] or {}).get("p99", float("nan")) for x in runs)
+        short = sum(1 for x in runs if x["bag_missing"] not in (0, None))
+        lines.append(f"  {scheme:<11} {len(runs):>5} {r['off']:>4} {worst_os:>+17.2f}  {worst_def:>+12.2f}  "
+                     f"{p99:>11.0f} {short:>11}")
+    lines.append("  (d: run minus offline reference; lat p99 max: the largest of the runs' latency p99, us; "
+                 "bags short: runs whose bag holds fewer joint states than the plant published)")
+    return lines
+
+
+@dataclasses.dataclass(frozen=True)
+class Target:
+    """One row of issue 10's targets: ``case`` as printed, ``target`` as text, ``measure(res)``
+    -> (measured text, met: True/False, or None when the run did not measure it)."""
+
+    case: str
+    target: str
+    measure: Callable[[dict], tuple[str, bool | None]]
+
+
+def _variant(res: dict, name: str) -> dict | None:
+    return res.get("variants", {}).get(name)
+
+
+def _late_pct(g: dict) -> float:
+    return 100.0 * g["late_samples"] / g["samples"] if g.get("samples") else float("nan")
+
+
+def _lat(g: dict, key: str) -> float:
+    return (g.get("latency_us") or {}).get(key, float("nan"))
+
+
+def _margin_us(res: dict) -> float:
+    return delay_margin(GRAPH_SCHEME).ms * 1e3
+
+
+def _bag_ok(g: dict) -> bool:
+    return (g.get("bag") or {}).get("joint_states_missing") == 0
+
+
+def _recorder_row(res: dict) -> tuple[str, bool | None]:
+    g = _variant(res, "separate_bag")
+    if g is None:
+        return "-", None
+    m = _margin_us(res)
+    text = (f"{g['rate_hz']:.1f} Hz, p99 {_lat(g, 'p99'):.0f} us, max {_lat(g, 'max'):.0f} us, late "
+            f"{_late_pct(g):.1f} %, stale {g['stale_samples']}, bag {'complete' if _bag_ok(g) else 'SHORT'}")
+    met = (g["rate_hz"] >= 999.0 and _lat(g, "p99") <= 1000.0 and _lat(g, "max") < m and _late_pct(g) <= 1.0
+           and g["stale_samples"] == 0 and _bag_ok(g))
+    return text, met
+
+
+def _separate_row(res: dict) -> tuple[str, bool | None]:
+    g = _variant(res, "separate")
+    if g is None:
+        return "-", None
+    jit = (g.get("jitter_us") or {}).get("p99", float("nan"))
+    text = f"p99 {_lat(g, 'p99'):.0f} us, jitter p99 {jit:.0f} us, stale {g['stale_samples']}"
+    return text, _lat(g, "p99") <= 500.0 and jit <= 50.0 and g["stale_samples"] == 0
+
+
+def _composed_row(res: dict) -> tuple[str, bool | None]:
+    g = _variant(res, "composed_bag")
+    if g is None:
+        return "-", None
+    return f"p99 {_lat(g, 'p99'):.0f} us", _lat(g, "p99") <= 300.0
+
+
+def _busy_row(res: dict) -> tuple[str, bool | None]:
+    g = _variant(res, "separate_bag_busy")
+    if g is None:
+        return "-", None
+    m = _margin_us(res)
+    return (f"{g['rate_hz']:.1f} Hz, max {_lat(g, 'max'):.0f} us (margin {m:.0f})",
+            g["rate_hz"] >= 995.0 and _lat(g, "max") < m)
+
+
+def _kill_row(res: dict) -> tuple[str, bool | None]:
+    st = res.get("stalls")
+    if not st:
+        return "-", None
+    parts = [f"{t}: {r['stalls']} stalls in {r['kills']} kills"
+             + (f", longest {r['longest_ms']:.0f} ms" if r.get("longest_ms") is not None else "")
+             for t, r in st.items()]
+    return "; ".join(parts), any(r["stalls"] == 0 for r in st.values())
+
+
+def _recorded_row(res: dict) -> tuple[str, bool | None]:
+    rec = res.get("recorded")
+    if not rec:
+        return "-", None
+    text = ", ".join(f"{s} {r['off']}/{len(r['runs'])} off" for s, r in rec.items())
+    return text, all(r["off"] == 0 for r in rec.values())
+
+
+TARGETS: tuple[Target, ...] = (
+    Target("separate processes + recorder",
+           "rate >= 999 Hz, p99 <= 1 ms, max below the margin, late <= 1 %, stale 0, bag complete", _recorder_row),
+    Target("separate processes", "p99 <= 0.5 ms, jitter p99 <= 50 us, stale 0", _separate_row),
+    Target("composed + recorder", "p99 <= 0.3 ms", _composed_row),
+    Target("separate + recorder, two busy loops", "rate >= 995 Hz, max below the margin", _busy_row),
+    Target("kill -9 across the nodes", "0 stalls over 50 ms (per transport)", _kill_row),
+    Target("recorded 4 s runs of each scheme", "0 off the offline one-sample response", _recorded_row),
+)
+"""Issue 10's targets (PD-FLC-FLC at 1 kHz on this 2-core machine; the kill row is met when one
+transport has no stall)."""
+
+
+def targets_table(res: dict) -> list[str]:
+    """Each target beside what this run measured; ``-`` where it measured nothing."""
+    lines = ["Targets (issue 10) against this run",
+             f"  {'case':<38} {'met':<4} measured  [target]"]
+    for t in TARGETS:
+        text, met = t.measure(res)
+        flag = "-" if met is None else "yes" if met else "NO"
+        lines.append(f"  {t.case:<38} {flag:<4} {text}  [{t.target}]")
+    return lines

@@ -1,0 +1,99 @@
+"""fjm bench part (h) and the targets table, on stand-in run results (no ROS graph: the bench
+times, tests do not)."""
+
+import pytest
+
+from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.offline.delay_margin import CRITERION, delay_margin
+from fjm_control.tools import bench
+from fjm_control.tools.loop_targets import TARGETS, bench_recorded, recorded_table, targets_table
+
+
+def fake_run(offsets):
+    """A stand-in for fjm_control.tools.run.run: each call returns the scheme's offline
+    one-sample response shifted by the next (overshoot pts, deflection deg) of ``offsets``."""
+    calls = []
+
+    def run_graph(spec, log):
+        calls.append(spec)
+        ref = delay_margin(spec.scheme).rows[0][1]
+        d_os, d_def = offsets[len(calls) - 1]
+        metrics = {"overshoot_pct": ref["overshoot_pct"] + d_os,
+                   "max_abs_deflection_deg": ref["max_abs_deflection_deg"] + d_def}
+        return {"schemes": {spec.scheme: metrics},
+                "run": {"bag": {"joint_states_missing": 0},
+                        "plant": {"latency_us": {"p50": 900.0, "p99": 4000.0, "max": 9000.0},
+                                  "stale_in_control": 3}}}
+
+    return run_graph, calls
+
+
+def test_recorded_runs_are_judged_against_the_offline_one_sample_response_on_both_tolerances():
+    inside = (CRITERION.overshoot_pts * 0.9, -CRITERION.max_deflection_deg * 0.9)
+    offsets = [inside, (CRITERION.overshoot_pts * 1.1, 0.0),
+               inside, (0.0, -CRITERION.max_deflection_deg * 1.1),
+               inside, inside]
+    run_graph, calls = fake_run(offsets)
+    steps = []
+    res = bench_recorded(2, 4.0, steps.append, run_graph=run_graph)
+    assert [c.scheme for c in calls] == [s for s in SCHEMES for _ in range(2)]
+    assert all(c.bag is not None and c.duration == 4.0 and not c.lockstep for c in calls)
+    assert [res[s]["off"] for s in SCHEMES] == [1, 1, 0]
+    assert len(steps) == 6
+    text = recorded_table(res)
+    assert text[2].split()[:3] == [SCHEMES[0], "2", "1"]
+    assert text[-2].split()[:3] == [SCHEMES[-1], "2", "0"]
+
+
+def test_a_nan_response_is_off():
+    run_graph, _ = fake_run([(float("nan"), 0.0)] * 3)
+    res = bench_recorded(1, 4.0, run_graph=run_graph)
+    assert all(r["off"] == 1 for r in res.values())
+
+
+def variant(rate=1000.0, p99=800.0, mx=3000.0, late=0, stale=0, jit=30.0, missing=0):
+    return {"rate_hz": rate, "samples": 60000, "latency_us": {"p50": 400.0, "p99": p99, "max": mx},
+            "jitter_us": {"p50": 5.0, "p99": jit, "max": 100.0}, "stale_samples": stale,
+            "late_samples": late, "bag": {"joint_states_missing": missing}}
+
+
+def rows(res):
+    return {line[2:40].strip(): line[41:45].strip() for line in targets_table(res)[2:]}
+
+
+def test_every_target_is_printed_and_a_case_not_measured_reads_a_dash():
+    got = rows({})
+    assert list(got) == [t.case for t in TARGETS]
+    assert set(got.values()) == {"-"}
+
+
+def test_each_target_is_met_or_not_by_its_own_thresholds():
+    margin_us = delay_margin("pd_flc_flc").ms * 1e3
+    good = {"variants": {"separate_bag": variant(), "separate": variant(p99=400.0),
+                         "composed_bag": variant(p99=250.0), "separate_bag_busy": variant(rate=996.0)},
+            "stalls": {"shm": {"kills": 20, "stalls": 3, "longest_ms": 400.0},
+                       "udp": {"kills": 20, "stalls": 0, "longest_ms": 30.0}},
+            "recorded": {s: {"runs": [{}], "off": 0} for s in SCHEMES}}
+    assert set(rows(good).values()) == {"yes"}
+    bad = {"variants": {"separate_bag": variant(missing=1), "separate": variant(jit=60.0),
+                        "composed_bag": variant(p99=301.0),
+                        "separate_bag_busy": variant(mx=margin_us + 1.0)},
+           "stalls": {"shm": {"kills": 20, "stalls": 1, "longest_ms": 60.0}},
+           "recorded": {s: {"runs": [{}], "off": int(s == SCHEMES[1])} for s in SCHEMES}}
+    assert set(rows(bad).values()) == {"NO"}
+    late = {"variants": {"separate_bag": variant(late=601)}}
+    assert rows(late)["separate processes + recorder"] == "NO"
+
+
+def test_the_bench_parts_are_chosen_by_name_and_a_bad_choice_is_refused(capsys):
+    with pytest.raises(SystemExit):
+        bench.main(["--only", "graph,nothing"])
+    assert "parts are core, graph, stalls, link, recorded, hops" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.main(["--only", "recorded", "--no-graph"])
+    with pytest.raises(SystemExit):
+        bench.main(["--only", "stalls", "--stalls-only"])
+    with pytest.raises(ValueError, match="unknown bench part"):
+        bench.run(only=frozenset({"gpu"}))
+    with pytest.raises(ValueError, match="need live"):
+        bench.run(live=False, only=frozenset({"link"}))
