@@ -126,7 +126,8 @@ class Settings:
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
                 graph_s=60.0, scale_s=10.0, variants=("separate", "separate_bag", "separate_bag_busy",
-                                                      "separate_udp", "separate_timer_clock",
+                                                      "separate_aligned", "separate_udp",
+                                                      "separate_timer_clock",
                                                       "separate_realtime",
                                                       "separate_gc_freeze",
                                                       "separate_realtime_gc_freeze",
@@ -144,7 +145,8 @@ VARIANTS: dict[str, dict] = {
     "separate": {},
     "separate_bag": {"bag": True},
     "separate_bag_busy": {"bag": True, "busy": 2},
-    "separate_timer_clock": {"plant_params": {"sample_clock": "timer"}},
+    "separate_timer_clock": {"params": {"plant_sim": {"sample_clock": "timer"}}},
+    "separate_aligned": {"params": {"mixer": {"policy": "aligned"}}},
     "separate_realtime": {"realtime": True},
     "separate_gc_freeze": {"gc_mode": "freeze"},
     "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
@@ -312,6 +314,7 @@ def graph_figures(result: dict) -> dict:
         "cpu_pct": cpu, "cpu_pct_total": sum(cpu.values()) if cpu else None,
         "response": result["schemes"][GRAPH_SCHEME],
         **({"bag": r["bag"]} if "bag" in r else {}),
+        **({"mixer": r["mixer"]} if "mixer" in r else {}),
     }
 
 
@@ -327,17 +330,20 @@ def busy_loops(n: int) -> Iterator[None]:
             p.wait()
 
 
-def _live(duration: float, plant_params: dict | None = None, bag: bool = False, busy: int = 0, **kw) -> dict:
+def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = False, busy: int = 0,
+          **kw) -> dict:
+    """One ``fjm run`` of the bench's scheme: ``params`` per node over the scheme's file, ``bag``
+    records, ``busy`` busy loops beside, the rest :class:`~fjm_control.tools.run.RunSpec` fields."""
     import pathlib
     import tempfile
 
     from fjm_control.tools.run import RunSpec, run as run_graph
 
     with tempfile.TemporaryDirectory(prefix="fjm_bench_") as tmp:
-        if plant_params:
-            f = pathlib.Path(tmp) / "plant.yaml"
-            f.write_text("plant_sim:\n  ros__parameters:\n" +
-                         "".join(f"    {k}: {v}\n" for k, v in plant_params.items()))
+        if params:
+            f = pathlib.Path(tmp) / "overrides.yaml"
+            f.write_text("".join(f"{node}:\n  ros__parameters:\n" + "".join(f"    {k}: {v}\n" for k, v in ps.items())
+                                 for node, ps in params.items()))
             kw["extra_params"] = (f,)
         if bag:
             kw["bag"] = pathlib.Path(tmp) / "bag"
@@ -388,6 +394,20 @@ def graph_table(rows: dict[str, dict], label: str) -> list[str]:
     return lines
 
 
+def mixer_counts(mixer: dict | None) -> str:
+    """``; nc_flc on time a %, held b %, missed c %`` for each input but the primary (the
+    mixer's counts, :meth:`fjm_control.core.mixer.Mixer.counts`)."""
+    if not mixer or "inputs" not in mixer:
+        return ""
+    out = []
+    for name, c in list(mixer["inputs"].items())[1:]:
+        n = sum(c.values())
+        if n:
+            out.append(f"{name} on time {100.0 * c['on_time'] / n:.1f} %, held {100.0 * c['held'] / n:.1f} %, "
+                       f"missed {100.0 * c['missed'] / n:.1f} %")
+    return "".join(f"; {x}" for x in out)
+
+
 def report(res: dict) -> str:
     """Human-readable tables of a :func:`run` result."""
     lines: list[str] = []
@@ -427,7 +447,7 @@ def report(res: dict) -> str:
         lines += graph_table(res["variants"], "configuration")
         for name, g in res["variants"].items():
             per = ", ".join(f"{n} {v:.0f}" for n, v in g["cpu_pct"].items())
-            lines.append(f"    {name}: CPU % per process: {per}")
+            lines.append(f"    {name}: CPU % per process: {per}{mixer_counts(g.get('mixer'))}")
         sc = res["scaling"]
         lines += ["", f"Scaling, separate processes, {s['scale_s']:g} s each"]
         lines += graph_table({f"{k} Hz": v for k, v in sc["rate"].items()}, "sample rate")
