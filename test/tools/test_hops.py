@@ -90,3 +90,28 @@ def test_traced_names_a_fresh_directory_meanwhile_and_restores_the_environment(m
     with traced() as d:
         assert os.environ[ENV] == str(d) and d.is_dir()
     assert os.environ[ENV] == "/elsewhere" and not d.exists()
+
+
+@pytest.mark.ros
+def test_a_traced_lockstep_run_marks_every_answered_sample_on_every_hop_in_causal_order(tmp_path):
+    """Lock-step: the plant publishes a sample only after the command answering the last, so
+    each sample's marks are ordered along the path on the one monotonic clock."""
+    import json
+    import subprocess
+
+    from rosgraph import BIN, env_for, new_domain
+
+    hops = tmp_path / "hops"
+    hops.mkdir()
+    env = env_for(new_domain(), tmp_path) | {ENV: str(hops)}
+    p = subprocess.run([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--lockstep", "--duration", "1",
+                        "--json"], env=env, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-3000:]
+    published = json.loads(p.stdout)["run"]["plant"]["samples"]
+    assert sorted(f.stem for f in hops.glob("*.npz")) == ["mixer", "nc_flc", "pd_flc", "plant_sim"]
+    marks = load(hops)
+    b = budget(marks)
+    assert published - 1 <= b["samples"] <= published
+    assert all(r["p50"] >= 0.0 and r["tail"] >= 0.0 for r in b["segments"].values())
+    assert set(marks[("nc_flc", "in")]) == set(marks[("pd_flc", "in")])
+    assert set(marks[("mixer", "in:nc_flc")]) <= set(marks[("mixer", "pub")])
