@@ -124,6 +124,15 @@ class SimulatedDevice(Device):
         self.volts = self.plant.saturate(volts)
         return self.volts
 
+    def elapse(self, periods: int) -> None:
+        """Advance the model over ``periods`` sample periods without a sample, the written voltage
+        held (a real-time plant whose tick came late: time went on meanwhile)."""
+        if self.plant is None:
+            raise DeviceError("device not open")
+        if not self._fresh:
+            for _ in range(periods):
+                self.x = self.plant.step(self.x, self.volts)
+
     def close(self) -> None:
         self.volts = 0.0
         self.plant = None

@@ -145,9 +145,12 @@ class WatchdogTrips:
             self.log.append(self._pending)
         return trip
 
-    def published(self, now: float) -> None:
-        """A sample was published at ``now`` (s): the first after a trip reports its 0 V."""
+    def published(self, now: float, stamp_ns: int | None = None) -> None:
+        """A sample (stamped ``stamp_ns``, if given) was published at ``now`` (s): the first after a
+        trip reports its 0 V, and its stamp is the trip's report stamp."""
         if self._pending is not None:
+            if stamp_ns is not None:
+                self._pending[0] = stamp_ns
             self._pending[2] = now - self._received
             self._pending = None
 
@@ -241,9 +244,10 @@ class DriverCore:
         self.held = self.device.write(v)
         return self.held
 
-    def published(self, now: float) -> None:
-        """The sample from :meth:`sample` was published at ``now`` (s, the clock of :meth:`actuate`)."""
-        self.trips.published(now)
+    def published(self, now: float, stamp_ns: int | None = None) -> None:
+        """The sample from :meth:`sample` (stamped ``stamp_ns``) was published at ``now`` (s, the
+        clock of :meth:`actuate`)."""
+        self.trips.published(now, stamp_ns)
 
     def idle(self) -> None:
         """Forget the newest command; the next period is reported as 0 V."""

@@ -134,7 +134,8 @@ class LoopStats:
 
     def __init__(self, dt: float, warn_above: float = 0.0, max_age: float = 0.0) -> None:
         self.dt = dt
-        self.counts = {"samples": 0, "stale_in_control": 0, "late": 0, "lockstep_timeouts": 0}
+        self.counts = {"samples": 0, "stale_in_control": 0, "late": 0, "lockstep_timeouts": 0,
+                       "skipped_periods": 0}
         self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
         self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
         self.sent = SentSamples(warn_above, max_age=max_age)

@@ -13,6 +13,13 @@ The loop and its safety are :class:`fjm_plant_sim.safety.DriverCore` over a
   published, and the newest command becomes the voltage for the next period
   if it arrived within ``command_timeout``, else 0 V (watchdog). A command thus
   acts one sample after the one it answers: the offline loop with ``delay=1``.
+  Time does not wait for the computer: a tick that comes a whole period or more
+  late advances the model over every period since the last sample, with the
+  voltage held, and stamps the sample on the grid point it is at, as a rig's
+  driver would; the periods without a sample are counted (``skipped_periods``).
+  So the stamps stay within one period of the wall clock however loaded the
+  machine (with one sample per tick they fell behind it: at 327 ticks a second,
+  by 0.67 s every second).
 * Hub-angle limit (both modes): a sample with ``|theta| > hub_limit_deg`` latches
   0 V until ``/fjm/reset`` (``std_srvs/Trigger``) is called; after a reset with
   the hub still beyond the limit only voltages toward 0 apply
@@ -142,7 +149,7 @@ class PlantSimNode(Node):
         """Send the sample stamped ``ns`` (ns): ``state`` (rad, rad/s), ``held`` (V) in ``effort[0]``."""
         msg = fill_sample(self._msg, ns, state, held)
         self.stats.published(ns, time.monotonic())
-        self.core.published(time.monotonic())
+        self.core.published(time.monotonic(), ns)
         if self.trace.on:
             self.trace.mark(self._marks[1], ns)
         self.pub.publish(msg)
@@ -179,7 +186,8 @@ class PlantSimNode(Node):
         n, core = self.stats.counts, self.core
         return {"samples": n["samples"], "watchdog_zero": core.stats["watchdog_zero"],
                 "stale_in_control": n["stale_in_control"], "late": n["late"],
-                "lockstep_timeouts": n["lockstep_timeouts"], "hub_trips": core.guard.hub.trips,
+                "lockstep_timeouts": n["lockstep_timeouts"], "skipped_periods": n["skipped_periods"],
+                "hub_trips": core.guard.hub.trips,
                 "bad_input": dict(self.bad.counts), "watchdog": core.trips.summary(),
                 "latency_warnings": self.stats.sent.over, **self.stats.timing()}
 
@@ -226,6 +234,8 @@ class RealTimeLoop(_Loop):
 
     def __init__(self, node: PlantSimNode) -> None:
         super().__init__(node, None)
+        self.t0_mono = 0.0
+        self.prev_k: int | None = None
         self.clock: SampleClock | None = None
         if node.config.sample_clock == "thread":
             self._starter = node.create_timer(0.01, self.start_clock, clock=self.steady)
@@ -252,17 +262,28 @@ class RealTimeLoop(_Loop):
         if self.finished:
             return
         node, core = self.node, self.core
+        now = time.monotonic()
         if self.t0_ns is None:
             if not node.readers_ready():
                 return
             self.t0_ns = node.get_clock().now().nanoseconds
-        node.stats.ticked(time.monotonic())
+            self.t0_mono = now
+        k = max(self.k, int((now - self.t0_mono) / node.dt))
+        if self.n_samples is not None:
+            k = min(k, self.n_samples - 1)
+        if k > self.k:
+            core.device.elapse(k - self.k)
+            node.stats.counts["skipped_periods"] += k - self.k
+        node.stats.ticked(now)
         state, held = core.sample()
-        node.publish(self.stamp_ns(self.k), state, held)
-        core.actuate(time.monotonic(), self.stamp_ns(self.k + 1))
+        node.publish(self.stamp_ns(k), state, held)
+        core.actuate(time.monotonic(), self.stamp_ns(k + 1))
         applied = core.applied
-        node.stats.decided(applied[2] if applied is not None else None, self.stamp_ns(self.k - 1))
+        node.stats.decided(applied[2] if applied is not None else None,
+                           self.stamp_ns(self.prev_k) if self.prev_k is not None else self.stamp_ns(k - 1))
         node.log_decision()
+        self.prev_k = k
+        self.k = k
         self.count()
 
     def start_clock(self) -> None:

@@ -211,7 +211,8 @@ def time_to_zero(rec: Recorder, t_kill: float, kill_ns: int) -> dict[str, float]
     it, a run of one voltage that some command carried (the last the plant applied; not
     necessarily the newest the probe saw, which a starved plant may never have received in
     time), and no command answering a sample surely published after the kill. Returned, in stamp
-    time: ``held_ms``, how long that voltage was reported, ``from_stamp_ms`` from its command's
+    time: ``held_samples``, how many samples reported that voltage (``held_ms`` the same in stamp
+    time), ``from_stamp_ms`` from its command's
     stamp to the first period at 0 V (the hold plus the command's latency), and ``zero_stamp``,
     the stamp of the first sample at 0 V, to look up the plant's own wall-clock figures."""
     last_before = max(s for s, _, rx in rec.js if rx < t_kill)
@@ -242,7 +243,7 @@ def time_to_zero(rec: Recorder, t_kill: float, kill_ns: int) -> dict[str, float]
     first = k - 1
     while first > 0 and js[first - 1][1] == v_last and js[first - 1][0] > max(sources):
         first -= 1
-    return {"held_ms": (js[k][0] - js[first][0]) * 1e-6,
+    return {"held_samples": k - first, "held_ms": (js[k][0] - js[first][0]) * 1e-6,
             "from_stamp_ms": (js[k][0] - DT_NS - max(sources)) * 1e-6,
             "zero_stamp": js[k][0]}
 
@@ -408,10 +409,12 @@ def test_kill_each_node_then_the_plant(tmp_path):
             f: dict = {"kept_control": round(share_nonzero_stamped(rec, kill_ns + SETTLE_NS, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
                 f |= time_to_zero(rec, t_kill, kill_ns)
-                # Ticks are on the grid or late, one per grid point: the ticks that find the
-                # command younger than command_timeout span at most timeout + 1 tick, + 1 for a
-                # late tick just after the receipt.
-                assert f["held_ms"] <= (COMMAND_TIMEOUT_NS + 2 * DT_NS) * 1e-6, f
+                # Ticks are on the grid or late, at most one per grid point: at most
+                # timeout / period + 1 ticks find the command younger than command_timeout, + 1
+                # for a late tick just after the receipt. Counted in samples, not in stamp time:
+                # a tick more than a period late is stamped on its grid point, so a loaded plant
+                # holds a voltage longer in stamp time, as a late driver loop would.
+                assert f["held_samples"] <= COMMAND_TIMEOUT_NS // DT_NS + 2, f
             elif victim == "nc_flc":
                 f |= nc_term_dropped(rec, t_kill, t_restart)
                 # The mixer holds the last term input_timeout after receiving it, which is

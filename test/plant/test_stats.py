@@ -34,7 +34,7 @@ def test_late_and_stale_count_the_commands_the_decisions_applied():
     s.decided(None, 4)
     s.decided(None, 5)
     s.decided(4, 6)
-    assert s.counts == {"samples": 0, "stale_in_control": 2, "late": 1, "lockstep_timeouts": 0}
+    assert s.counts == {"samples": 0, "stale_in_control": 2, "late": 1, "lockstep_timeouts": 0, "skipped_periods": 0}
 
 
 def test_rate_and_jitter_come_from_the_tick_times():

@@ -107,9 +107,11 @@ def test_a_traced_lockstep_run_marks_every_answered_sample_on_every_hop_in_causa
     p = subprocess.run([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--lockstep", "--duration", "1",
                         "--json"], env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-3000:]
-    published = json.loads(p.stdout)["run"]["plant"]["samples"]
+    sent = json.loads(p.stdout)["run"]["plant"]["samples"]
     assert sorted(f.stem for f in hops.glob("*.npz")) == ["mixer", "nc_flc", "pd_flc", "plant_sim"]
     marks = load(hops)
+    published = len(marks[("plant_sim", "pub")])
+    assert published <= sent
     b = budget(marks)
     assert published - 1 <= b["samples"] <= published
     assert all(r["p50"] >= 0.0 and r["tail"] >= 0.0 for r in b["segments"].values())
