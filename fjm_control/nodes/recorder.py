@@ -26,7 +26,7 @@ from std_msgs.msg import Float64MultiArray
 
 from fjm_control.io.bag import CONTROL_DURATION_KEY, DISTROS, STORAGES, BagError, BagWriter, QosSpec
 from fjm_control.core.params import check, spec
-from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, JOINT_STATES, SCHEDULE_TYPE, TOPIC_TYPES
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import LATCHED_QOS, RECORDER_QOS
 from fjm_control.ros.spin import run_node
@@ -109,7 +109,8 @@ class RecorderNode(Node):
         self.drain_quiet_s = DRAIN_QUIET_S
         self.last_input_at = time.monotonic()
         self._drain_from_ns: int | None = None
-        self._newest_after_stop = False
+        self._caught_up: set[str] = set()
+        self._last_at: dict[str, float] = {}
         for topic, msgtype in self.types.items():
             cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORDER_QOS)
             self.create_subscription(cls, topic, self._callback(topic), qos, raw=True)
@@ -125,13 +126,16 @@ class RecorderNode(Node):
         w = self.writer
         clock = self.get_clock()
 
+        stamped = self.types[topic] != SCHEDULE_TYPE
+
         def cb(data: bytes) -> None:
-            self.last_input_at = time.monotonic()
+            self.last_input_at = self._last_at[topic] = time.monotonic()
             if w.closed:
                 return
-            if self._drain_from_ns is not None and topic == JOINT_STATES:
+            if self._drain_from_ns is not None and stamped and topic not in self._caught_up:
                 stamp = cdr_header_stamp_ns(data)
-                self._newest_after_stop |= stamp is not None and stamp >= self._drain_from_ns
+                if stamp is not None and stamp >= self._drain_from_ns:
+                    self._caught_up.add(topic)
             self._ensure(topic)
             try:
                 w.write_cdr(topic, clock.now().nanoseconds, data)
@@ -142,14 +146,20 @@ class RecorderNode(Node):
         return cb
 
     def begin_drain(self) -> None:
-        """Stopping: from now on, watch for a joint state stamped after this moment."""
+        """Stopping: from now on, watch each topic for a message stamped after this moment."""
         self._drain_from_ns = self.get_clock().now().nanoseconds
 
     def drained(self) -> bool:
-        """A joint state stamped after the stop has been recorded: the ones before it are in (a
-        topic's messages arrive in order); a lock-step run's sim-time stamps never say so, its
-        quiet stream does."""
-        return self._newest_after_stop
+        """Every stamped topic heard so far has either had a message stamped after the stop
+        recorded (the ones before it are in: a topic's messages arrive in order) or been quiet
+        for ``drain_quiet_s`` (its writer stopped first). Each topic on its own: the plant's
+        samples catching up says nothing of a controller's answers still on their way, and a
+        lock-step run's sim-time stamps never catch up at all (its quiet streams say so)."""
+        if self._drain_from_ns is None:
+            return False
+        now = time.monotonic()
+        return all(t in self._caught_up or now - at > self.drain_quiet_s
+                   for t, at in self._last_at.items() if self.types[t] != SCHEDULE_TYPE)
 
     def on_exit(self) -> None:
         self.writer.close()

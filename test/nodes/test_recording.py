@@ -203,3 +203,59 @@ def test_the_recorder_reads_a_joint_states_stamp_from_its_cdr_bytes():
     m.name, m.effort = ["hub", "deflection"], [1.5, 0.0]
     assert cdr_header_stamp_ns(serialize_message(m)) == 1_797_000_123 * 10**9 + 999_999_999
     assert cdr_header_stamp_ns(b"\x00\x01\x00\x00") is None
+
+
+def test_the_drain_waits_for_each_stamped_topic_not_only_the_joint_states(monkeypatch):
+    """The recorder's callbacks and drain rule on a clock the test sets: the plant's samples
+    stamped after the stop do not end the drain while a controller's answers are still arriving;
+    that topic catching up, or falling quiet for drain_quiet_s, does. The latched schedule
+    (unstamped) is never waited for."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from fjm_control.core.topics import JOINT_STATE_TYPE, SCHEDULE_TYPE
+    from fjm_control.nodes import recorder
+
+    class Writer:
+        closed = False
+
+        def write_cdr(self, topic, t, data):
+            pass
+
+    class Clock:
+        ns = 5_000_000_000
+
+        def now(self):
+            return type("T", (), {"nanoseconds": Clock.ns})()
+
+    clock = [100.0]
+    monkeypatch.setattr(recorder.time, "monotonic", lambda: clock[0])
+    node = recorder.RecorderNode.__new__(recorder.RecorderNode)
+    node.types = {JOINT_STATES: JOINT_STATE_TYPE, CMD_PREFIX + "pd_flc": JOINT_STATE_TYPE, REFERENCE: SCHEDULE_TYPE}
+    node.writer, node.drain_quiet_s = Writer(), 0.5
+    node._drain_from_ns, node._caught_up, node._last_at = None, set(), {}
+    node.get_clock = lambda: Clock()
+    node._ensure = lambda topic: None
+    cbs = {t: node._callback(t) for t in node.types}
+
+    def msg(stamp_ns):
+        m = JointState()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(stamp_ns, 10**9)
+        return serialize_message(m)
+
+    for t in (JOINT_STATES, CMD_PREFIX + "pd_flc"):
+        cbs[t](msg(4_999_000_000))
+    cbs[REFERENCE](b"\x00" * 16)
+    assert not node.drained()
+    node.begin_drain()
+    cbs[JOINT_STATES](msg(5_001_000_000))
+    assert not node.drained(), "closed while pd_flc's answers before the stop were still arriving"
+    clock[0] += 0.3
+    cbs[CMD_PREFIX + "pd_flc"](msg(4_999_500_000))
+    assert not node.drained()
+    cbs[CMD_PREFIX + "pd_flc"](msg(5_001_000_000))
+    assert node.drained()
+    node._caught_up.discard(CMD_PREFIX + "pd_flc")
+    assert not node.drained()
+    clock[0] += 0.51
+    assert node.drained(), "a topic quiet for drain_quiet_s is not waited for"
