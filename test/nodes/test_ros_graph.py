@@ -88,14 +88,17 @@ def assert_mixer_sums_its_inputs(b, inputs):
     """Each mixer output for a stamp is the primary's answer to that stamp plus, per other input,
     nothing or that input's answer to the same or an earlier stamp (policy ``primary`` holds it),
     clamped to the mixer's limit.
-    The recorder may match a topic after its first messages (discovery): outputs before the first
-    recorded primary answer are not judged."""
+    The recorder may match a topic after its first messages (discovery), and a writer's last
+    messages can die with its process before the recorder has them (the mixer had them, the
+    recorder had not: seen at the end of fresh-clone runs): outputs before the first or after
+    the last recorded primary answer are not judged."""
     primary = dict(zip(b.commands[inputs[0]].stamp_ns.tolist(), b.commands[inputs[0]].values.tolist()))
     others = [dict(zip(b.commands[n].stamp_ns.tolist(), b.commands[n].values.tolist())) for n in inputs[1:]]
     out = dict(zip(b.voltage_cmd.stamp_ns.tolist(), b.voltage_cmd.values.tolist()))
     assert out and primary
     unjudged = set(out) - set(primary)
-    assert all(s < min(primary) for s in unjudged), "an output whose primary answer the bag lacks"
+    assert all(s < min(primary) or s > max(primary) for s in unjudged), (
+        "an output whose primary answer the bag lacks", sorted(unjudged)[:5], min(primary), max(primary))
     for s, v in out.items():
         if s in unjudged:
             continue
