@@ -85,6 +85,15 @@ def passes(m: dict, ref: dict, tail: tuple[float, float], c: Criterion = CRITERI
             and (last <= c.tail_floor_deg or last <= c.tail_decay * prev))
 
 
+def near(m: dict, ref: dict, c: Criterion = CRITERION) -> tuple[float, float, bool]:
+    """A live run's metrics ``m`` against the one-sample response's ``ref``: overshoot (points)
+    and max |deflection| (deg) of ``m`` minus ``ref``, and whether both are within ``c`` (a NaN
+    is not)."""
+    d_os = m["overshoot_pct"] - ref["overshoot_pct"]
+    d_def = m["max_abs_deflection_deg"] - ref["max_abs_deflection_deg"]
+    return d_os, d_def, abs(d_os) <= c.overshoot_pts and abs(d_def) <= c.max_deflection_deg
+
+
 @functools.lru_cache(maxsize=16)
 def delay_margin(scheme: str, dt: float = 1e-3, duration: float = 5.0) -> DelayMargin:
     """The delay margin of ``scheme`` at period ``dt`` (s), from ``duration`` s responses (>= 2 s)

@@ -21,7 +21,7 @@ import sys
 import tempfile
 
 from fjm_control.core.graph import sample_readers
-from fjm_control.offline.delay_margin import CRITERION, delay_margin
+from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
 from fjm_control.ros.entry import stop_signals_held
 from fjm_control.tools.run import stop_all
 from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
@@ -45,13 +45,12 @@ def _fjm_run(prefix: list[str], env: dict, scheme: str, duration: float, extra: 
 
 def _figures(result: dict, plant: dict, scheme: str, ref: dict) -> dict:
     m = result["schemes"][scheme]
-    d_os = m["overshoot_pct"] - ref["overshoot_pct"]
-    d_def = m["max_abs_deflection_deg"] - ref["max_abs_deflection_deg"]
+    d_os, d_def, within = near(m, ref)
     return {"latency_us": plant.get("latency_us"), "samples": plant.get("samples"), "late": plant.get("late"),
             "watchdog_zero": plant.get("watchdog_zero"), "bad_input": plant.get("bad_input"),
             "overshoot_pct": m["overshoot_pct"], "max_abs_deflection_deg": m["max_abs_deflection_deg"],
             "d_overshoot_pts": d_os, "d_max_deflection_deg": d_def,
-            "within": abs(d_os) <= CRITERION.overshoot_pts and abs(d_def) <= CRITERION.max_deflection_deg}
+            "within": within}
 
 
 def _across(hosts: TwoHosts, tmp: pathlib.Path, envs: dict, scheme: str, duration: float,

@@ -12,13 +12,12 @@ reads ``-``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import pathlib
 import tempfile
 from typing import Callable
 
 from fjm_control.offline.closed_loop import SCHEMES
-from fjm_control.offline.delay_margin import CRITERION, delay_margin
+from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
 
 GRAPH_SCHEME = "pd_flc_flc"
 """The scheme of the bench's live graph and of the targets."""
@@ -27,10 +26,7 @@ RECORDED_S = 4.0
 
 
 def _judge(metrics: dict, ref: dict) -> dict:
-    d_os = metrics["overshoot_pct"] - ref["overshoot_pct"]
-    d_def = metrics["max_abs_deflection_deg"] - ref["max_abs_deflection_deg"]
-    ok = (math.isfinite(d_os) and math.isfinite(d_def)
-          and abs(d_os) <= CRITERION.overshoot_pts and abs(d_def) <= CRITERION.max_deflection_deg)
+    d_os, d_def, ok = near(metrics, ref)
     return {"overshoot_pct": metrics["overshoot_pct"], "max_abs_deflection_deg": metrics["max_abs_deflection_deg"],
             "d_overshoot_pts": d_os, "d_max_deflection_deg": d_def, "within": ok}
 
