@@ -235,7 +235,6 @@ class RealTimeLoop(_Loop):
     def __init__(self, node: PlantSimNode) -> None:
         super().__init__(node, None)
         self.t0_mono = 0.0
-        self.prev_k: int | None = None
         self.clock: SampleClock | None = None
         if node.config.sample_clock == "thread":
             self._starter = node.create_timer(0.01, self.start_clock, clock=self.steady)
@@ -268,6 +267,7 @@ class RealTimeLoop(_Loop):
                 return
             self.t0_ns = node.get_clock().now().nanoseconds
             self.t0_mono = now
+        on_time = self.stamp_ns(self.k - 1)
         k = max(self.k, int((now - self.t0_mono) / node.dt))
         if self.n_samples is not None:
             k = min(k, self.n_samples - 1)
@@ -279,10 +279,8 @@ class RealTimeLoop(_Loop):
         node.publish(self.stamp_ns(k), state, held)
         core.actuate(time.monotonic(), self.stamp_ns(k + 1))
         applied = core.applied
-        node.stats.decided(applied[2] if applied is not None else None,
-                           self.stamp_ns(self.prev_k) if self.prev_k is not None else self.stamp_ns(k - 1))
+        node.stats.decided(applied[2] if applied is not None else None, on_time)
         node.log_decision()
-        self.prev_k = k
         self.k = k
         self.count()
 
