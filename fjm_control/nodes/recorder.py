@@ -111,6 +111,7 @@ class RecorderNode(Node):
         self._drain_from_ns: int | None = None
         self._caught_up: set[str] = set()
         self._last_at: dict[str, float] = {}
+        """Last receipt (``time.monotonic`` s) per stamped topic heard."""
         for topic, msgtype in self.types.items():
             cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORDER_QOS)
             self.create_subscription(cls, topic, self._callback(topic), qos, raw=True)
@@ -129,7 +130,9 @@ class RecorderNode(Node):
         stamped = self.types[topic] != SCHEDULE_TYPE
 
         def cb(data: bytes) -> None:
-            self.last_input_at = self._last_at[topic] = time.monotonic()
+            self.last_input_at = time.monotonic()
+            if stamped:
+                self._last_at[topic] = self.last_input_at
             if w.closed:
                 return
             if self._drain_from_ns is not None and stamped and topic not in self._caught_up:
@@ -158,8 +161,7 @@ class RecorderNode(Node):
         if self._drain_from_ns is None:
             return False
         now = time.monotonic()
-        return all(t in self._caught_up or now - at > self.drain_quiet_s
-                   for t, at in self._last_at.items() if self.types[t] != SCHEDULE_TYPE)
+        return all(t in self._caught_up or now - at > self.drain_quiet_s for t, at in self._last_at.items())
 
     def on_exit(self) -> None:
         self.writer.close()
