@@ -518,9 +518,10 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
         if "link" in parts:
             res["link"] = bench_link_part(cfg, progress.update)
         if "recorded" in parts:
-            res["recorded"] = bench_recorded(cfg.recorded_runs, RECORDED_S, progress.update)
+            res["recorded"] = bench_recorded(cfg.recorded_runs, RECORDED_S,
+                                             lambda: progress.update(RECORDED_S + LIVE_OVERHEAD_S))
         if "hops" in parts:
-            res["hops"] = bench_hops(cfg.hops_s, HOP_CASES, _live, progress.update)
+            res["hops"] = bench_hops(cfg.hops_s, HOP_CASES, _live, lambda: progress.update(cfg.hops_s + LIVE_OVERHEAD_S))
     res["settings"]["wall_s_total"] = time.perf_counter() - t0
     return res
 

@@ -92,14 +92,15 @@ def traced() -> Iterator[pathlib.Path]:
 
 
 def bench_hops(duration: float, cases: dict[str, dict], live: Callable[..., dict],
-               step: Callable[[float], object] = lambda s: None) -> dict:
-    """Part (i): per case (``fjm run`` settings for ``live``), the loop figures and the budget."""
+               step: Callable[[], object] = lambda: None) -> dict:
+    """Part (i): per case (``fjm run`` settings for ``live``), the loop figures and the budget;
+    ``step()`` after each run."""
     out = {}
     for name, kw in cases.items():
         with traced() as d:
             figures = live(duration, **kw)
             out[name] = {"loop": figures, "budget": budget(load(d))}
-        step(duration + 10.0)
+        step()
     return out
 
 

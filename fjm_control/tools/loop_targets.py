@@ -31,10 +31,10 @@ def _judge(metrics: dict, ref: dict) -> dict:
             "d_overshoot_pts": d_os, "d_max_deflection_deg": d_def, "within": ok}
 
 
-def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[float], object] = lambda s: None,
+def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[], object] = lambda: None,
                    run_graph: Callable | None = None) -> dict:
     """Part (h): per scheme, ``n`` recorded real-time runs judged against the offline one-sample
-    response; ``step(seconds)`` after each run. ``run_graph`` is :func:`fjm_control.tools.run.run`
+    response; ``step()`` after each run. ``run_graph`` is :func:`fjm_control.tools.run.run`
     unless given (the tests give a stand-in)."""
     from fjm_control.tools.run import RunSpec
 
@@ -52,7 +52,7 @@ def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[float],
             runs.append({**_judge(res["schemes"][scheme], ref),
                          "bag_missing": bag.get("joint_states_missing"),
                          "latency_us": plant.get("latency_us"), "stale_samples": plant.get("stale_in_control")})
-            step(duration + 10.0)
+            step()
         out[scheme] = {"runs": runs, "off": sum(not r["within"] for r in runs),
                        "reference": {"overshoot_pct": ref["overshoot_pct"],
                                      "max_abs_deflection_deg": ref["max_abs_deflection_deg"]}}
@@ -103,7 +103,7 @@ def _lat(g: dict, key: str) -> float:
     return (g.get("latency_us") or {}).get(key, float("nan"))
 
 
-def _margin_us(res: dict) -> float:
+def _margin_us() -> float:
     return delay_margin(GRAPH_SCHEME).ms * 1e3
 
 
@@ -115,7 +115,7 @@ def _recorder_row(res: dict) -> tuple[str, bool | None]:
     g = _variant(res, "separate_bag")
     if g is None:
         return "-", None
-    m = _margin_us(res)
+    m = _margin_us()
     text = (f"{g['rate_hz']:.1f} Hz, p99 {_lat(g, 'p99'):.0f} us, max {_lat(g, 'max'):.0f} us, late "
             f"{_late_pct(g):.1f} %, stale {g['stale_samples']}, bag {'complete' if _bag_ok(g) else 'SHORT'}")
     met = (g["rate_hz"] >= 999.0 and _lat(g, "p99") <= 1000.0 and _lat(g, "max") < m and _late_pct(g) <= 1.0
@@ -143,7 +143,7 @@ def _busy_row(res: dict) -> tuple[str, bool | None]:
     g = _variant(res, "separate_bag_busy")
     if g is None:
         return "-", None
-    m = _margin_us(res)
+    m = _margin_us()
     return (f"{g['rate_hz']:.1f} Hz, max {_lat(g, 'max'):.0f} us (margin {m:.0f})",
             g["rate_hz"] >= 995.0 and _lat(g, "max") < m)
 

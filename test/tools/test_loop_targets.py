@@ -35,7 +35,7 @@ def test_recorded_runs_are_judged_against_the_offline_one_sample_response_on_bot
                inside, inside]
     run_graph, calls = fake_run(offsets)
     steps = []
-    res = bench_recorded(2, 4.0, steps.append, run_graph=run_graph)
+    res = bench_recorded(2, 4.0, lambda: steps.append(1), run_graph=run_graph)
     assert [c.scheme for c in calls] == [s for s in SCHEMES for _ in range(2)]
     assert all(c.bag is not None and c.duration == 4.0 and not c.lockstep for c in calls)
     assert [res[s]["off"] for s in SCHEMES] == [1, 1, 0]
