@@ -135,13 +135,17 @@ def test_recorder_refuses_bad_parameters_and_an_existing_bag(tmp_path):
     assert list((tmp_path / "old").iterdir()) == []
 
 
+LOCKSTEP_S = 3.0
+"""s of the recorded lock-step run: the step settles and the residual's modes are resolved."""
+
+
 @pytest.fixture(scope="module")
 def lockstep_bag(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("lockstep")
     env = env_for(new_domain(), tmp)
     bag = tmp / "bag"
-    p = subprocess.run([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--lockstep", "--duration", "5",
-                        "--bag", str(bag), "--out", str(tmp / "out"), "--json"],
+    p = subprocess.run([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--lockstep",
+                        "--duration", str(LOCKSTEP_S), "--bag", str(bag), "--out", str(tmp / "out"), "--json"],
                        env=env, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     return bag, json.loads(p.stdout), np.load(tmp / "out" / "pd_flc_flc.npz")
@@ -153,7 +157,7 @@ def test_a_recorded_lockstep_run_reports_the_metrics_of_fjm_reproduce(lockstep_b
     assert summary["joint_states_missing"] == 0, summary
     r = read_bag(bag)
     got = analyse(r, reference_modes(1e-3))["schemes"]["pd_flc_flc"]
-    _, want = run_all(duration=5.0)
+    _, want = run_all(duration=LOCKSTEP_S)
     want = want["pd_flc_flc"]
     for k in METRIC_KEYS:
         assert got[k] == pytest.approx(want[k], rel=1e-12, abs=1e-12), k
@@ -167,7 +171,7 @@ def test_the_report_of_a_runs_bag_equals_the_runs_own_metrics(lockstep_bag):
     run's own numbers, to the last digit, from the same samples."""
     bag, result, _ = lockstep_bag
     r = read_bag(bag)
-    assert r.control_duration == 5.0
+    assert r.control_duration == LOCKSTEP_S
     rep = analyse(r)
     assert rep["schemes"]["pd_flc_flc"] == result["schemes"]["pd_flc_flc"]
     assert rep["steps"][0]["window_ns"] == result["run"]["window_ns"]

@@ -22,18 +22,23 @@ def offline(scheme, delay, duration=5.0):
     return simulate(scheme, nc=NC_FLC_CALIBRATED, shaper=SHAPER_CALIBRATED, delay=delay, duration=duration)
 
 
+LOCKSTEP_S = 2.0
+"""s: the step, the shaper's last impulse (about 0.5 s) and the settling, in lock-step."""
+
+
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_lockstep_run_equals_the_offline_loop(scheme, domain, tmp_path):
-    res = fjm_run.run(fjm_run.RunSpec(scheme, 5.0, True, out=tmp_path), log=lambda s: None)
+    res = fjm_run.run(fjm_run.RunSpec(scheme, LOCKSTEP_S, True, out=tmp_path), log=lambda s: None)
     rec = np.load(tmp_path / f"{scheme}.npz")
     k = rec["stamp_ns"] // 1_000_000
-    assert k.tolist() == list(range(5001))
+    n = int(LOCKSTEP_S * 1000) + 1
+    assert k.tolist() == list(range(n))
     ref = offline(scheme, delay=0)
     x = rec["data"]
     assert np.abs(x[:, 0] - ref.theta[k]).max() <= 1e-9
     assert np.abs(x[:, 1] - ref.alpha[k]).max() <= 1e-9
     np.testing.assert_allclose(x[1:, 4], ref.u_applied[k[1:] - 1], rtol=0, atol=1e-9)
-    assert res["run"]["samples"] == 5001
+    assert res["run"]["samples"] == n
     assert res["run"]["delay_margin_ms"] == delay_margin(scheme).ms
 
 

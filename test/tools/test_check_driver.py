@@ -84,9 +84,12 @@ def stop(proc, tmp_path, name):
     return code, (tmp_path / f"{name}.log").read_text()
 
 
-def check(argv):
-    opts = cd.parse_args(["--duration", "1.5", "--wait", "20", *argv])
+def check(argv, passive_s=1.5):
+    opts = cd.parse_args(["--duration", str(passive_s), "--wait", "20", *argv])
     return cd.run(opts, log=lambda s: None)
+
+
+HUB_CLAUSES = {"hub limit: trip", "hub limit: latch and reset"}
 
 
 @pytest.mark.parametrize("profile", ["paper", "srv02"])
@@ -129,13 +132,15 @@ def test_the_driver_template_conforms(domain, tmp_path):
 def test_each_broken_driver_fails_exactly_its_clauses(name, domain, tmp_path):
     """Its clauses fail, value and timing ones (a load can add failures, never remove one: a
     driver without a watchdog never zeroes, one without a clamp never clamps); that exactly they
-    fail is the loopback's test (test_driver_contract.py), which no load reaches."""
+    fail is the loopback's test (test_driver_contract.py), which no load reaches. The shortest
+    passive phase, and the hub phases only for a driver that fails one (the conforming drivers
+    above run every phase)."""
     module = importlib.import_module(name)
     env = env_for(domain, tmp_path)
     p = start(env, tmp_path, [sys.executable, str(BROKEN / f"{name}.py"), "--ros-args", *module.ARGS,
                               *LOADED_TIMEOUT], name)
     try:
-        code, report = check([])
+        code, report = check([] if module.FAILS & HUB_CLAUSES else ["--no-hub"], passive_s=0.5)
     finally:
         _, log = stop(p, tmp_path, name)
     assert "error" not in report, (report, log)

@@ -14,8 +14,11 @@ from rosgraph import BIN, env_for, new_domain
 
 pytestmark = pytest.mark.ros
 
-DURATION = {"paper": "5", "srv02": "8"}
-"""Seconds after the step: srv02's deflection decays so slowly that 5 s give too few cycles' drop."""
+DURATION = "3"
+"""Seconds after the step: both profiles' modes are near 3 Hz, so the identification window (from
+0.5 s) holds about 7 cycles, enough for either within 1 % (a lock-step run is the offline loop, so
+the margin cannot drift from run to run), and one second of residual vibration follows
+:data:`RESIDUAL_FROM_S`."""
 RESIDUAL_FROM_S = 2.0
 
 
@@ -37,7 +40,7 @@ def test_identified_mode_matches_the_model_and_its_shaper_reduces_vibration(tmp_
     plant = tmp_path / "plant.yaml"
     plant.write_text(f"plant_sim:\n  ros__parameters:\n    profile: {profile}\n")
     unshaped = tmp_path / "unshaped"
-    p = _fjm(env, "run", "--scheme", "pd_flc", "--lockstep", "--duration", DURATION[profile],
+    p = _fjm(env, "run", "--scheme", "pd_flc", "--lockstep", "--duration", DURATION,
              "--params-file", str(plant), "--bag", str(unshaped))
     assert p.returncode == 0, p.stderr[-3000:]
     params = tmp_path / "shaper.yaml"
@@ -51,7 +54,7 @@ def test_identified_mode_matches_the_model_and_its_shaper_reduces_vibration(tmp_
     assert {s["name"] for s in out["shapers"]} == {"zv", "zvd", "zvdd", "zvddd", "ei"}
     assert out["params_file"]["shaper"] == "zvdd"
     shaped = tmp_path / "shaped"
-    p = _fjm(env, "run", "--scheme", "pd_flc_is", "--lockstep", "--duration", DURATION[profile],
+    p = _fjm(env, "run", "--scheme", "pd_flc_is", "--lockstep", "--duration", DURATION,
              "--params-file", str(plant), "--params-file", str(params), "--bag", str(shaped))
     assert p.returncode == 0, p.stderr[-3000:]
     ratio = residual_rms(shaped) / residual_rms(unshaped)
