@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -10,6 +11,12 @@ LOOP_QOS = QoSProfile(
 )
 """Samples and commands as read: reliable so a lock-step run loses nothing; a short reader
 history so a slow controller is not fed a backlog of stale samples."""
+
+LOOP_OVERRIDES = QoSOverridingOptions(policy_kinds=(QoSPolicyKind.RELIABILITY, QoSPolicyKind.DEPTH))
+"""The loop readers' reliability and depth, which a parameter file may set at start-up (rclpy's
+``qos_overrides.<topic>.subscription.{reliability,depth}``, read-only). A best-effort reader of a
+reliable writer never waits for a lost sample's repair: it takes the next one (the watchdog covers
+the gap), where a reliable reader holds every later sample until the repair arrives."""
 
 PUBLISH_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000,

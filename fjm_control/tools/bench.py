@@ -92,6 +92,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, VOLTAGE_CMD
 from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 from fjm_control.tools.loop_targets import (GRAPH_SCHEME, RECORDED_S, bench_recorded, recorded_table,
@@ -141,6 +142,11 @@ PARTS = ("core", "graph", "stalls", "link", "recorded", "hops")
 """What ``--only`` selects: (a)-(b), (c)-(e), (f), (g), (h), (i)."""
 HOP_CASES: dict[str, dict] = {"separate": {}, "separate_bag": {"bag": True}}
 """Part (i)'s traced runs (:func:`_live` settings)."""
+BEST_EFFORT = {node: {f"qos_overrides.{topic}.subscription.reliability": "best_effort" for topic in topics}
+               for node, topics in (("plant_sim", (VOLTAGE_CMD,)), ("pd_flc", (JOINT_STATES,)),
+                                    ("nc_flc", (JOINT_STATES,)),
+                                    ("mixer", (CMD_PREFIX + "pd_flc", CMD_PREFIX + "nc_flc")))}
+"""The loop's readers best-effort (:data:`fjm_control.ros.qos.LOOP_OVERRIDES`), the writers reliable."""
 VARIANTS: dict[str, dict] = {
     "separate": {},
     "separate_bag": {"bag": True},
@@ -152,6 +158,9 @@ VARIANTS: dict[str, dict] = {
     "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
     "separate_realtime_pinned": {"realtime": True, "pin": True},
     "separate_udp": {"transport": "udp"},
+    "separate_best_effort": {"params": BEST_EFFORT},
+    "separate_bag_best_effort": {"bag": True, "params": BEST_EFFORT},
+    "separate_bag_busy_best_effort": {"bag": True, "busy": 2, "params": BEST_EFFORT},
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
     "composed_bag": {"composed": True, "bag": True},
