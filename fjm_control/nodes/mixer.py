@@ -28,7 +28,7 @@ from fjm_control.core.topics import CMD_PREFIX, VOLTAGE_CMD
 from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
-from fjm_control.ros.qos import LOOP_OVERRIDES, LOOP_QOS, PUBLISH_QOS
+from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
 
 INPUT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -50,9 +50,7 @@ class MixerNode(Node):
         self._in_marks = {name: self.trace.kind(f"in:{name}") for name in inputs}
         self._marks = (self.trace.kind("pub"), self.trace.kind("sent"))
         for name in inputs:
-            self.create_subscription(JointState, CMD_PREFIX + name,
-                                     lambda msg, n=name: self.on_input(n, msg), LOOP_QOS,
-                                     qos_overriding_options=LOOP_OVERRIDES)
+            loop_reader(self, JointState, CMD_PREFIX + name, lambda msg, n=name: self.on_input(n, msg))
         self.get_logger().info(f"mixer: inputs {inputs}, limit {c.voltage_limit:g} V")
 
     def on_input(self, name: str, msg: JointState) -> None:

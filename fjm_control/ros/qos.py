@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Any, Callable
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
-from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.qos_overriding_options import InvalidQosOverridesError, QoSOverridingOptions
 
 LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -12,11 +16,29 @@ LOOP_QOS = QoSProfile(
 """Samples and commands as read: reliable so a lock-step run loses nothing; a short reader
 history so a slow controller is not fed a backlog of stale samples."""
 
-LOOP_OVERRIDES = QoSOverridingOptions(policy_kinds=(QoSPolicyKind.RELIABILITY, QoSPolicyKind.DEPTH))
+
+
+def _loop_overrides_valid(qos: QoSProfile) -> SetParametersResult:
+    ok = qos.depth >= 1
+    return SetParametersResult(successful=ok, reason="" if ok else f"depth must be >= 1, got {qos.depth}")
+
+
+LOOP_OVERRIDES = QoSOverridingOptions(policy_kinds=(QoSPolicyKind.RELIABILITY, QoSPolicyKind.DEPTH),
+                                      callback=_loop_overrides_valid)
 """The loop readers' reliability and depth, which a parameter file may set at start-up (rclpy's
 ``qos_overrides.<topic>.subscription.{reliability,depth}``, read-only). A best-effort reader of a
 reliable writer never waits for a lost sample's repair: it takes the next one (the watchdog covers
 the gap), where a reliable reader holds every later sample until the repair arrives."""
+
+
+def loop_reader(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None]) -> Any:
+    """A loop reader of ``topic`` on ``node``: :data:`LOOP_QOS`, overridable by
+    :data:`LOOP_OVERRIDES`; ValueError naming the parameter for an override rclpy cannot use."""
+    try:
+        return node.create_subscription(msg_type, topic, callback, LOOP_QOS, qos_overriding_options=LOOP_OVERRIDES)
+    except (InvalidParameterTypeException, InvalidQosOverridesError, RuntimeError) as exc:
+        raise ValueError(f"qos_overrides.{topic}.subscription: {exc} (reliability: reliable or "
+                         "best_effort; depth: an integer >= 1)") from None
 
 PUBLISH_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000,

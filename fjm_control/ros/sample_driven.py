@@ -14,7 +14,7 @@ from fjm_control.core.reference import StepSchedule
 from fjm_control.core.topics import JOINT_STATES, REFERENCE
 from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter
-from fjm_control.ros.qos import LATCHED_QOS, LOOP_OVERRIDES, LOOP_QOS, PUBLISH_QOS
+from fjm_control.ros.qos import LATCHED_QOS, PUBLISH_QOS, loop_reader
 
 
 class SampleDriven(Node):
@@ -46,8 +46,7 @@ class SampleDriven(Node):
         self._waiting: list[tuple[int, JointState, tuple[float, float, float, float]]] = []
         self.trace = HopTrace(name)
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
-        self.create_subscription(JointState, JOINT_STATES, self.on_sample, LOOP_QOS,
-                                 qos_overriding_options=LOOP_OVERRIDES)
+        loop_reader(self, JointState, JOINT_STATES, self.on_sample)
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float | None:
         raise NotImplementedError

@@ -34,7 +34,7 @@ from fjm_control.core.messages import BadMessage, read_command, read_stamp
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message
 from fjm_control.ros.parameters import declare_config
-from fjm_control.ros.qos import LOOP_OVERRIDES, LOOP_QOS, PUBLISH_QOS
+from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
 from fjm_control.core.params import check, spec
 
@@ -86,8 +86,7 @@ class DriverNode(LifecycleNode):
         self._last_ns = -1
         self._epoch: tuple[int, float] | None = None
         self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
-        self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS,
-                                 qos_overriding_options=LOOP_OVERRIDES)
+        loop_reader(self, JointState, VOLTAGE_CMD, self.on_command)
         self.create_service(Trigger, RESET, self.on_reset)
         self.timer = self.create_timer(self.period, self.tick)
         self.timer.cancel()

@@ -49,7 +49,7 @@ from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
-from fjm_control.ros.qos import LOOP_OVERRIDES, LOOP_QOS, PUBLISH_QOS
+from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
 from fjm_control.core.params import check, spec, specs
 
@@ -126,8 +126,7 @@ class PlantSimNode(Node):
         self.trace = HopTrace("plant_sim")
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
-        self.cmd_sub = self.create_subscription(JointState, VOLTAGE_CMD, self.on_command, LOOP_QOS,
-                                                qos_overriding_options=LOOP_OVERRIDES)
+        self.cmd_sub = loop_reader(self, JointState, VOLTAGE_CMD, self.on_command)
         self.create_service(Trigger, RESET, self.on_reset)
         self.loop: RealTimeLoop | LockStepLoop = (LockStepLoop if c.lockstep else RealTimeLoop)(self)
         self.get_logger().info(
