@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Any, Callable
 
 from rcl_interfaces.msg import SetParametersResult
@@ -33,9 +34,11 @@ the gap), where a reliable reader holds every later sample until the repair arri
 
 def loop_reader(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None]) -> Any:
     """A loop reader of ``topic`` on ``node``: :data:`LOOP_QOS`, overridable by
-    :data:`LOOP_OVERRIDES`; ValueError naming the parameter for an override rclpy cannot use."""
+    :data:`LOOP_OVERRIDES` (applied to a copy: rclpy writes them into the profile it is given);
+    ValueError naming the parameter for an override rclpy cannot use."""
+    qos = copy.copy(LOOP_QOS)
     try:
-        return node.create_subscription(msg_type, topic, callback, LOOP_QOS, qos_overriding_options=LOOP_OVERRIDES)
+        return node.create_subscription(msg_type, topic, callback, qos, qos_overriding_options=LOOP_OVERRIDES)
     except (InvalidParameterTypeException, InvalidQosOverridesError, RuntimeError) as exc:
         raise ValueError(f"qos_overrides.{topic}.subscription: {exc} (reliability: reliable or "
                          "best_effort; depth: an integer >= 1)") from None
