@@ -24,7 +24,7 @@ from fjm_control.core.params import check, spec, specs
 from fjm_control.core.messages import BadMessage, check_lead, read_reference, read_stamp
 from fjm_control.core.topics import CMD_PREFIX, REFERENCE_SHAPED
 from fjm_control.ros.parameters import declare_config, live_retune
-from fjm_control.ros.qos import LOOP_QOS
+from fjm_control.ros.qos import loop_reader
 from fjm_control.ros.sample_driven import SampleDriven
 from fjm_control.ros.spin import run_node
 
@@ -60,7 +60,7 @@ class PDFLCNode(SampleDriven):
         self.shaped_mode = wiring.use_shaped_reference
         self.wait_for_shaped = wiring.wait_for_shaped
         if self.shaped_mode:
-            self.create_subscription(JointState, REFERENCE_SHAPED, self.on_shaped, LOOP_QOS)
+            loop_reader(self, JointState, REFERENCE_SHAPED, self.on_shaped)
         else:
             self.subscribe_schedule()
 
