@@ -62,12 +62,16 @@ def simulate(
     nc: NCFLCConfig | None = None,
     shaper: ShaperConfig | None = None,
     delay: int = 0,
+    nc_lag: int = 0,
     x0: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0),
 ) -> Run:
     """Run ``scheme`` for ``duration`` s at period ``dt`` s and return the recorded arrays.
 
     ``pd``, ``nc`` and ``shaper`` default to what the nodes run: ``PDFLCConfig()`` and the
-    calibrated configurations of :mod:`fjm_control.core.calibrated`.
+    calibrated configurations of :mod:`fjm_control.core.calibrated`. ``delay`` (samples) delays
+    the summed voltage; ``nc_lag`` (samples) further delays the nc-FLC term alone, as the mixer's
+    ``primary`` policy does when nc_flc answers after pd_flc (its last answer is held), and the
+    recorded nc term is the one applied.
     """
     if scheme not in SCHEMES:
         raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
@@ -75,6 +79,8 @@ def simulate(
         raise ValueError(f"duration must be finite and > 0 s, got {duration!r}")
     if not (isinstance(delay, int) and delay >= 0):
         raise ValueError(f"delay must be an integer number of samples >= 0, got {delay!r}")
+    if not (isinstance(nc_lag, int) and nc_lag >= 0):
+        raise ValueError(f"nc_lag must be an integer number of samples >= 0, got {nc_lag!r}")
     prof = profile(prof) if isinstance(prof, str) else prof
     plant = Plant(prof, dt)
     sensor = Sensor(prof.sensor)
@@ -88,6 +94,7 @@ def simulate(
     rows: list[tuple[float, ...]] = []
     append = rows.append
     pending = [0.0] * delay
+    nc_pending = [0.0] * nc_lag
     exact = sensor.exact
     step = plant.step
     pd_call = pd_ctl.__call__
@@ -99,6 +106,9 @@ def simulate(
         rs = shp(r) if shp is not None else r
         upd = pd_call(rs, th, dt, thd)
         unc = nc_call(al, dt, ald) if nc_call is not None else 0.0
+        if nc_lag:
+            nc_pending.append(unc)
+            unc = nc_pending.pop(0)
         u = upd + unc
         if delay:
             pending.append(u)

@@ -124,3 +124,22 @@ def delay_margin(scheme: str, dt: float = 1e-3, duration: float = 5.0) -> DelayM
 def margins_ms(dt: float = 1e-3) -> dict[str, float]:
     """Every scheme's margin (ms) at period ``dt`` (s)."""
     return {s: delay_margin(s, dt).ms for s in SCHEMES}
+
+
+NC_LAGS = (1, 2, 5)
+"""Samples by which the nc-FLC term may come after pd-FLC's under the mixer's ``primary`` policy."""
+
+
+@functools.lru_cache(maxsize=4)
+def nc_lag_effect(lags: tuple[int, ...] = NC_LAGS, dt: float = 1e-3,
+                  duration: float = 5.0) -> tuple[tuple[int, float, float, bool], ...]:
+    """PD-FLC-FLC at a one-sample command delay with the nc-FLC term held ``lag`` samples more
+    (the mixer's ``primary`` policy when nc_flc answers late): per lag, the overshoot (points)
+    and max |deflection| (deg) minus the one-sample response's, and whether :func:`near` holds."""
+    ref = simulate("pd_flc_flc", dt=dt, duration=duration, delay=1)
+    base = scheme_metrics(ref.t, ref.theta, ref.alpha)
+    out = []
+    for lag in lags:
+        run = simulate("pd_flc_flc", dt=dt, duration=duration, delay=1, nc_lag=lag)
+        out.append((lag, *near(scheme_metrics(run.t, run.theta, run.alpha), base)))
+    return tuple(out)

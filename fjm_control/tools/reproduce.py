@@ -14,7 +14,7 @@ from fjm_control.core.shapers import ShaperConfig
 from fjm_control.offline.closed_loop import SCHEMES, Run, simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLCConfig
 from fjm_control.io.figures import finish_psd, mark_frequencies, plot_psd, shown
-from fjm_control.offline.delay_margin import CRITERION, margins_ms
+from fjm_control.offline.delay_margin import CRITERION, margins_ms, nc_lag_effect
 from fjm_control.offline.evaluation import deflection_psd, reference_metrics, reference_modes, scheme_metrics
 
 LABELS = {"pd_flc": "PD-FLC", "pd_flc_flc": "PD-FLC-FLC", "pd_flc_is": "PD-FLC-IS"}
@@ -173,7 +173,9 @@ def main(argv: list[str] | None = None) -> int:
         paths.append(write_robustness_figure(a.out / "shaper_robustness.png", SHAPER_CALIBRATED.wn,
                                              SHAPER_CALIBRATED.zeta))
     if a.json:
-        print(json.dumps({"schemes": metrics, "nc_flc_config": a.nc_flc, "delay_margin_ms": margins_ms()}))
+        print(json.dumps({"schemes": metrics, "nc_flc_config": a.nc_flc, "delay_margin_ms": margins_ms(),
+                          "nc_lag_effect": [{"lag": lag, "overshoot_pts": d_os, "max_deflection_deg": d_def,
+                                             "within": ok} for lag, d_os, d_def, ok in nc_lag_effect()]}))
         return 0
     print(f"Table IV, paper profile, 50 deg step, {a.duration:g} s at 1 kHz, "
           f"nc-FLC {a.nc_flc}, delay {a.delay} sample(s)\n")
@@ -181,6 +183,11 @@ def main(argv: list[str] | None = None) -> int:
     print("\ndelay margin (the nodes' configurations, 1 kHz): " +
           ", ".join(f"{LABELS[s]} {ms:g} ms" for s, ms in margins_ms().items()))
     print(f"  the largest constant command delay whose response keeps {CRITERION.describe()}")
+    print("\nnc-FLC term held behind pd-FLC's (the mixer's primary policy), PD-FLC-FLC against its "
+          "one-sample response:")
+    for lag, d_os, d_def, ok in nc_lag_effect():
+        print(f"  {lag} sample{'s' if lag > 1 else ' '}: overshoot {d_os:+.2f} pt, max |deflection| "
+              f"{d_def:+.2f} deg ({'within' if ok else 'OFF'})")
     if a.out is not None:
         print("\nfigures: " + ", ".join(str(p) for p in paths))
     return 0

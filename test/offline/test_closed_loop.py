@@ -20,6 +20,8 @@ def test_unknown_scheme_and_bad_arguments():
         simulate("pd_flc", duration=0.0)
     with pytest.raises(ValueError, match="delay"):
         simulate("pd_flc", delay=-1)
+    with pytest.raises(ValueError, match="nc_lag"):
+        simulate("pd_flc_flc", nc_lag=1.0)
 
 
 def test_pd_flc_reaches_the_50_degree_step():
@@ -63,6 +65,27 @@ def test_one_sample_delay_shifts_the_applied_command():
     x = tuple(run.x[5])
     np.testing.assert_allclose(run.u_applied[1:], run.u_pd[:-1], rtol=0, atol=0)
     np.testing.assert_allclose(plant.step(x, run.u_applied[5]), run.x[6], rtol=1e-15, atol=0)
+
+
+def test_an_nc_lag_holds_the_nc_term_by_itself_as_the_mixer_primary_policy_does():
+    """At sample k the nc-FLC term applied is the one computed on sample k - lag (0 V before),
+    by the same controller state: the lagged loop is the plain loop with that term held."""
+    dt, lag = 1e-3, 2
+    run = simulate("pd_flc_flc", duration=0.3, nc=NC, nc_lag=lag)
+    plant, pd, nc = Plant("paper", dt), PDFLC(), NCFLC(NC)
+    x, computed = (0.0, 0.0, 0.0, 0.0), []
+    r = math.radians(50)
+    for k in range(len(run.t)):
+        np.testing.assert_array_equal(run.x[k], x)
+        computed.append(nc(x[1], dt, x[3]))
+        held = computed[k - lag] if k >= lag else 0.0
+        assert run.u_nc[k] == held
+        u = pd(r, x[0], dt, x[2]) + held
+        assert run.u_applied[k] == u
+        x = plant.step(x, u)
+    assert np.abs(run.u_nc).max() > 1.0
+    np.testing.assert_array_equal(simulate("pd_flc", duration=0.3, nc_lag=lag).x,
+                                  simulate("pd_flc", duration=0.3).x)
 
 
 def test_is_scheme_shapes_the_step_with_zvdd():

@@ -7,7 +7,8 @@ import math
 import pytest
 
 from fjm_control.offline.closed_loop import SCHEMES
-from fjm_control.offline.delay_margin import CRITERION, Criterion, delay_margin, margins_ms, passes
+from fjm_control.offline.delay_margin import (CRITERION, Criterion, delay_margin, margins_ms, nc_lag_effect, near,
+                                              passes)
 from fjm_plant_sim.stats import LATENCY_WARNING
 
 REF = {"overshoot_pct": 1.0, "max_abs_deflection_deg": 14.0, "settling_time_s": 0.5}
@@ -47,3 +48,19 @@ def test_margins_at_500_hz_are_whole_periods_and_the_default_warning_is_half_the
 def test_bad_arguments_are_refused(kw, match):
     with pytest.raises(ValueError, match=match):
         delay_margin(**({"scheme": "pd_flc"} | kw))
+
+
+def test_an_nc_term_held_a_few_samples_stays_near_the_one_sample_response():
+    """The mixer's ``primary`` policy holds a late nc-FLC answer: by the offline loop that costs
+    the response less than the criterion's tolerances, up to five samples, so the mixer need not
+    wait for it (each row is :func:`near` of the lagged run against the one-sample run)."""
+    from fjm_control.offline.closed_loop import simulate
+    from fjm_control.offline.evaluation import scheme_metrics
+
+    rows = nc_lag_effect()
+    ref = simulate("pd_flc_flc", delay=1)
+    lagged = simulate("pd_flc_flc", delay=1, nc_lag=rows[0][0])
+    assert rows[0][1:] == near(scheme_metrics(lagged.t, lagged.theta, lagged.alpha),
+                               scheme_metrics(ref.t, ref.theta, ref.alpha))
+    assert all(ok for *_, ok in rows), rows
+    assert 0.0 < abs(rows[0][1]) < abs(rows[-1][1]), "the effect grows with the lag"

@@ -6,7 +6,7 @@ import pytest
 
 from fjm_control.core import paper
 from fjm_control.offline.closed_loop import SCHEMES
-from fjm_control.offline.delay_margin import delay_margin
+from fjm_control.offline.delay_margin import NC_LAGS, delay_margin
 from fjm_control.tools.reproduce import run_all, table
 
 KEYS = {"rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_deflection_deg", "modes"}
@@ -21,7 +21,8 @@ def test_json_schema_from_the_cli():
     out = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "reproduce", "--json"],
                          capture_output=True, text=True, check=True).stdout
     doc = json.loads(out)
-    assert set(doc) == {"schemes", "nc_flc_config", "delay_margin_ms"}
+    assert set(doc) == {"schemes", "nc_flc_config", "delay_margin_ms", "nc_lag_effect"}
+    assert [r["lag"] for r in doc["nc_lag_effect"]] == list(NC_LAGS)
     assert doc["nc_flc_config"] == "calibrated"
     assert doc["delay_margin_ms"] == {s: delay_margin(s).ms for s in SCHEMES}
     assert set(doc["schemes"]) == {"pd_flc", "pd_flc_flc", "pd_flc_is"}
