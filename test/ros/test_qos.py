@@ -45,6 +45,7 @@ def test_a_parameter_file_makes_it_best_effort_and_sets_its_depth(make_node):
     assert LOOP_QOS.reliability == ReliabilityPolicy.RELIABLE and LOOP_QOS.depth == 10
 
 
+@pytest.mark.filterwarnings("ignore:A zero depth with KEEP_LAST")
 @pytest.mark.parametrize("overrides, words", [
     ({"reliability": "besteffort"}, "besteffort"),
     ({"reliability": 3}, "STRING"),
