@@ -17,6 +17,9 @@ window with :func:`stop_signals_held`: the child starts with SIGINT and SIGTERM
 blocked, a signal sent meanwhile stays pending, and the entry point unblocks
 them once its handler is in place, which takes the pending one. ``fjm run``
 and ``fjm bench`` start every node so.
+Each entry point also makes :data:`STACKS_SIGNAL` print every thread's Python stack to stderr (the
+node's log under ``fjm run``), the node running on: ``fjm run`` sends it to a node that has not
+stopped within its grace time, before killing it, so the log says where the node hung.
 This module imports nothing but the standard library and the node table
 (:mod:`fjm_control.core.graph`, itself standard library only).
 """
@@ -24,6 +27,7 @@ This module imports nothing but the standard library and the node table
 from __future__ import annotations
 
 import contextlib
+import faulthandler
 import importlib
 import signal
 from typing import Any, Callable, Iterator
@@ -33,6 +37,8 @@ from fjm_control.core.graph import EXECUTABLES
 RECEIVED: list[int] = []
 """Signals received before the node's own handlers were installed."""
 STOP_SIGNALS = frozenset((signal.SIGINT, signal.SIGTERM))
+STACKS_SIGNAL = signal.SIGUSR1
+"""Prints every thread's stack (faulthandler) and the node goes on."""
 
 
 @contextlib.contextmanager
@@ -57,6 +63,7 @@ def _entry(target: str) -> Callable[[], int]:
     def main() -> int:
         signal.signal(signal.SIGINT, _record)
         signal.signal(signal.SIGTERM, _record)
+        faulthandler.register(STACKS_SIGNAL, all_threads=True)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
         return getattr(importlib.import_module(module), func)()
 

@@ -33,7 +33,7 @@ from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.evaluation import paper_metrics
 from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
 from fjm_control.tools.progress import bar
-from fjm_control.ros.entry import stop_signals_held
+from fjm_control.ros.entry import STACKS_SIGNAL, stop_signals_held
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
@@ -312,11 +312,12 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
 
 
 def stop_all(procs: dict[str, subprocess.Popen], grace: float = STOP_GRACE_S) -> dict[str, int]:
-    """SIGINT every process, then SIGTERM, then SIGKILL; their exit codes."""
+    """SIGINT every process, then SIGTERM, then :data:`~fjm_control.ros.entry.STACKS_SIGNAL`
+    (a node's entry point prints its threads' stacks into its log), then SIGKILL; their exit codes."""
     for p in procs.values():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
-    for sig, wait in ((None, grace), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
+    for sig, wait in ((None, grace), (signal.SIGTERM, 2.0), (STACKS_SIGNAL, 0.5), (signal.SIGKILL, 2.0)):
         if sig is not None:
             for p in procs.values():
                 if p.poll() is None:

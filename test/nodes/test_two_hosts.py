@@ -119,8 +119,8 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
                 env=envs["ctl"], stdout=logs["fjm_run"], stderr=subprocess.STDOUT)
 
             assert wait(lambda: lines.driven_since(0) >= DRIVEN, 120), "control never crossed the link"
-            cut_ns = time.time_ns()
             hosts.cut()
+            cut_ns = time.time_ns()
             assert wait(lambda: lines.newest_stamp() >= cut_ns + int(CUT_S * 1e9), 60), \
                 "the plant stopped publishing while the link was down"
             restore_ns = time.time_ns()

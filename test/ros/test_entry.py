@@ -68,3 +68,37 @@ def test_sigint_at_any_moment_of_start_up_ends_the_node_cleanly(tmp_path, delay)
         p.kill()
         raise AssertionError(f"still running 60 s after a SIGINT {delay} s into start-up:\n{p.communicate()[0]}")
     assert p.returncode == 0, (p.returncode, out)
+
+
+HANGING_AT_EXIT = textwrap.dedent("""
+    import time
+
+    def stuck_in_shutdown():
+        print("ready", flush=True)
+        while True:
+            time.sleep(0.05)
+
+    def main():
+        return stuck_in_shutdown()
+""")
+
+
+def test_a_node_that_does_not_stop_has_its_stacks_in_its_log_before_it_is_killed(tmp_path):
+    """``fjm run``'s stop_all: SIGINT and SIGTERM are only recorded by the entry point's handler,
+    so a node stuck after them gets the stacks signal, prints where each thread is, then SIGKILL."""
+    from fjm_control.ros import entry
+    from fjm_control.tools.run import stop_all
+
+    (tmp_path / "hanging.py").write_text(HANGING_AT_EXIT)
+    log = tmp_path / "hanging.log"
+    code = "import sys; from fjm_control.ros.entry import _entry; sys.exit(_entry('hanging:main')())"
+    with open(log, "w") as f, stop_signals_held():
+        p = subprocess.Popen([sys.executable, "-c", code], cwd=tmp_path, stdout=f, stderr=subprocess.STDOUT)
+    deadline = time.monotonic() + 30
+    while "ready" not in log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert entry.STACKS_SIGNAL not in entry.STOP_SIGNALS
+    codes = stop_all({"hanging": p}, grace=0.5)
+    assert codes == {"hanging": -signal.SIGKILL}
+    text = log.read_text()
+    assert "stuck_in_shutdown" in text and "Current thread" in text, text
