@@ -316,8 +316,10 @@ def evaluate(samples: Sequence[Sample], c: Contract, graph: Verdict | None = Non
     return out
 
 
-MOVING_CLAUSES = ("bad commands ignored", "stale answers ignored", "sign: hub", "sign: deflection", "effort = applied voltage",
-                  "clamp", "watchdog", "hub limit: trip", "hub limit: latch and reset")
+HUB_CLAUSES = ("hub limit: trip", "hub limit: latch and reset")
+"""The clauses of the hub phases (``--no-hub`` leaves them n/a)."""
+MOVING_CLAUSES = ("bad commands ignored", "stale answers ignored", "sign: hub", "sign: deflection",
+                  "effort = applied voltage", "clamp", "watchdog", *HUB_CLAUSES)
 
 
 def _rate(samples: Sequence[Sample], c: Contract) -> Verdict:
@@ -541,7 +543,7 @@ def _watchdog(samples: Sequence[Sample], c: Contract) -> Verdict:
 
 
 def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None) -> list[Verdict]:
-    names = ("hub limit: trip", "hub limit: latch and reset")
+    names = HUB_CLAUSES
     if c.hub_limit is None:
         why = "the driver declares no hub limit (hub_limit_deg = 0 or absent); give --hub-limit-deg"
         return [Verdict(n, "n/a", why) for n in names]

@@ -18,7 +18,6 @@ LOOP_QOS = QoSProfile(
 history so a slow controller is not fed a backlog of stale samples."""
 
 
-
 def _loop_overrides_valid(qos: QoSProfile) -> SetParametersResult:
     ok = qos.depth >= 1
     return SetParametersResult(successful=ok, reason="" if ok else f"depth must be >= 1, got {qos.depth}")
@@ -42,6 +41,7 @@ def loop_reader(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], 
     except (InvalidParameterTypeException, InvalidQosOverridesError, RuntimeError) as exc:
         raise ValueError(f"qos_overrides.{topic}.subscription: {exc} (reliability: reliable or "
                          "best_effort; depth: an integer >= 1)") from None
+
 
 PUBLISH_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000,

@@ -530,7 +530,8 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
             res["recorded"] = bench_recorded(cfg.recorded_runs, RECORDED_S,
                                              lambda: progress.update(RECORDED_S + LIVE_OVERHEAD_S))
         if "hops" in parts:
-            res["hops"] = bench_hops(cfg.hops_s, HOP_CASES, _live, lambda: progress.update(cfg.hops_s + LIVE_OVERHEAD_S))
+            res["hops"] = bench_hops(cfg.hops_s, HOP_CASES, _live,
+                                     lambda: progress.update(cfg.hops_s + LIVE_OVERHEAD_S))
     res["settings"]["wall_s_total"] = time.perf_counter() - t0
     return res
 

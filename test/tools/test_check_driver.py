@@ -10,6 +10,7 @@ import sys
 import pytest
 from rosgraph import BIN, BROKEN, BROKEN_DRIVERS, Probe, env_for
 
+from fjm_control.offline.driver_contract import HUB_CLAUSES
 from fjm_control.tools import check_driver as cd
 
 pytestmark = pytest.mark.ros
@@ -89,9 +90,6 @@ def check(argv, passive_s=1.5):
     return cd.run(opts, log=lambda s: None)
 
 
-HUB_CLAUSES = {"hub limit: trip", "hub limit: latch and reset"}
-
-
 @pytest.mark.parametrize("profile", ["paper", "srv02"])
 def test_plant_sim_conforms(profile, domain, tmp_path):
     env = env_for(domain, tmp_path)
@@ -140,7 +138,7 @@ def test_each_broken_driver_fails_exactly_its_clauses(name, domain, tmp_path):
     p = start(env, tmp_path, [sys.executable, str(BROKEN / f"{name}.py"), "--ros-args", *module.ARGS,
                               *LOADED_TIMEOUT], name)
     try:
-        code, report = check([] if module.FAILS & HUB_CLAUSES else ["--no-hub"], passive_s=0.5)
+        code, report = check([] if module.FAILS & set(HUB_CLAUSES) else ["--no-hub"], passive_s=0.5)
     finally:
         _, log = stop(p, tmp_path, name)
     assert "error" not in report, (report, log)
