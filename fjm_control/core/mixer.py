@@ -9,9 +9,11 @@ Pure logic behind the ``mixer`` node: every input command carries the stamp
 * ``all``: the same, but never give up on an input (lock-step runs).
 * ``primary``: publish as soon as the first input (the primary controller)
   answers a sample; every other input adds its answer to that sample if it
-  already came, else its latest answer if that is younger than ``timeout``
-  (a slower auxiliary loop is held, not waited for), else nothing. The
-  critical path is then the primary's alone (real-time runs).
+  already came, else its newest answer to an earlier sample if the input was
+  heard within ``timeout`` (a slower auxiliary loop is held, not waited for),
+  else nothing. An answer to a later sample (the primary lagging) is kept for
+  that sample, never summed into an earlier one. The critical path is then
+  the primary's alone (real-time runs).
 
 The sum is clamped to ``voltage_limit``; a non-finite input is refused where it arrives.
 Each input's stamps must not go backwards: a command older than the same
@@ -68,7 +70,7 @@ class Mixer:
         self.inputs = {n: _Input(n) for n in inputs}
         self.primary = inputs[0]
         self.policy = c.policy
-        self._latest: dict[str, float] = {}
+        self._prior: dict[str, float] = {}
         self.timeout = c.input_timeout
         self.limit = c.voltage_limit
         self.max_pending = max_pending
@@ -105,8 +107,8 @@ class Mixer:
         inp = self.inputs[name]
         inp.last_seen = now
         inp.last_stamp = stamp
-        self._latest[name] = volts
         if self._last_out is not None and stamp <= self._last_out:
+            self._prior[name] = volts
             return []
         self._pending.setdefault(stamp, {})[name] = volts
         while len(self._pending) > self.max_pending:
@@ -124,21 +126,22 @@ class Mixer:
     def _flush_primary(self, stamp: float, volts: float, now: float) -> list[tuple[float, float, tuple[str, ...]]]:
         got = self._pending.pop(stamp, {})
         got[self.primary] = volts
-        for st in [s for s in self._pending if s < stamp]:
-            del self._pending[st]
+        for st in sorted(s for s in self._pending if s < stamp):
+            self._prior |= self._pending.pop(st)
         used = []
         parts = []
         for n, inp in self.inputs.items():
             if n in got:
                 parts.append(got[n])
                 inp.on_time += 1
-            elif n in self._latest and inp.last_seen is not None and now - inp.last_seen <= self.timeout:
-                parts.append(self._latest[n])
+            elif n in self._prior and inp.last_seen is not None and now - inp.last_seen <= self.timeout:
+                parts.append(self._prior[n])
                 inp.held += 1
             else:
                 inp.missed += 1
                 continue
             used.append(n)
+        self._prior |= got
         self._last_out = stamp
         return [(stamp, self.clamp(math.fsum(parts)), tuple(used))]
 

@@ -51,6 +51,13 @@ LOCKSTEP_TIMEOUT_S = 60.0
 """plant_sim ``lockstep_timeout`` in a lock-step run: its 0 V on a late command would part the run
 from the offline loop, and a loaded machine can delay a command by more than the default 1 s (a
 node that dies ends the run anyway)."""
+LOCKSTEP_STARTUP_S = 600.0
+"""plant_sim ``startup_timeout`` in a lock-step run: its 0 V on sample 0 would shift the whole run
+one period from the offline loop."""
+LOCKSTEP_ACK_WAIT_S = 60.0
+"""plant_sim ``exit_ack_timeout`` in a lock-step run: the plant waits only for the controllers, so
+on a loaded machine this process and the recorder lag it by hundreds of samples when it ends (a
+2 s wait left a run 900 samples short); the wait ends once they have acknowledged all."""
 REALTIME_LEAD_S = 1.5
 """Real-time runs step this long after the first sample. Under fjm's Fast DDS profile
 (:data:`PROFILE`) a participant announces itself every 0.5 s, so a pair of nodes that missed each
@@ -228,7 +235,8 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
     if spec.lockstep:
         if node == "plant_sim":
             sets |= {"lockstep": "true", "duration": repr(float(spec.duration)),
-                     "lockstep_timeout": repr(LOCKSTEP_TIMEOUT_S)}
+                     "lockstep_timeout": repr(LOCKSTEP_TIMEOUT_S), "startup_timeout": repr(LOCKSTEP_STARTUP_S),
+                     "exit_ack_timeout": repr(LOCKSTEP_ACK_WAIT_S)}
         else:
             sets["use_sim_time"] = "true"
         if node == "mixer":
@@ -457,6 +465,11 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     if len(stamps) < 10:
         raise RuntimeError(f"recorded only {len(stamps)} samples; logs in {logdir}")
     start, end = response_window(rec.schedule, stamps, duration)
+    plant_stats = json.loads((logdir / "plant_stats.json").read_text()) if (logdir / "plant_stats.json").exists() else None
+    if lockstep:
+        faults = lockstep_faults(stamps, n_expected, int(round(1e9 / rate)), plant_stats)
+        if faults:
+            raise RuntimeError(f"the lock-step run is not the offline loop: {'; '.join(faults)}; logs in {logdir}")
     keep = (stamps >= start) & (stamps < end)
     t = (stamps[keep] - stamps[keep][0]) * 1e-9
     x = data[keep]
@@ -470,9 +483,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
         result["run"]["speed_x_realtime"] = duration / wall
     result["run"]["cpu_pct"] = cpu
     result["run"]["delay_margin_ms"] = delay_margin(scheme, 1.0 / rate).ms
-    stats = logdir / "plant_stats.json"
-    if stats.exists():
-        result["run"]["plant"] = json.loads(stats.read_text())
+    if plant_stats is not None:
+        result["run"]["plant"] = plant_stats
     mixer_stats = logdir / "mixer_stats.json"
     if mixer_stats.exists():
         result["run"]["mixer"] = json.loads(mixer_stats.read_text())
@@ -502,6 +514,25 @@ def _cpu_seconds(pid: int) -> float | None:
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     except (OSError, IndexError, ValueError):
         return None
+
+
+def lockstep_faults(stamps: np.ndarray, n_expected: int, dt_ns: int, plant_stats: dict | None) -> list[str]:
+    """Why a lock-step record (stamps in ns) is not the offline loop's samples ``0 .. n_expected - 1``
+    (period ``dt_ns``): samples missing, or the plant's statistics (``plant_stats.json``; None with
+    an external plant) showing 0 V applied on a timeout. Empty when it is."""
+    faults = []
+    want = np.arange(n_expected, dtype=np.int64) * dt_ns
+    if len(stamps) != n_expected or not np.array_equal(stamps, want):
+        have = set(np.asarray(stamps, dtype=np.int64).tolist())
+        lost = [int(ns) for ns in want if int(ns) not in have]
+        extra = len(have - set(want.tolist()))
+        where = f"; first missing {lost[0] / 1e9:.3f} s, last {lost[-1] / 1e9:.3f} s" if lost else ""
+        faults.append(f"recorded {len(stamps)} samples of {n_expected}: {len(lost)} missing, "
+                      f"{extra} off the grid{where}")
+    timeouts = (plant_stats or {}).get("lockstep_timeouts", 0)
+    if timeouts:
+        faults.append(f"the plant applied 0 V {timeouts} times, on a lock-step timeout (plant_sim.log)")
+    return faults
 
 
 def _step_time_ns(rec: Recording) -> int | None:

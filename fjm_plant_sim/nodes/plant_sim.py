@@ -81,6 +81,9 @@ class PlantSimConfig:
                                 doc="lock-step: re-send the waiting sample this often")
     duration: float = spec(0.0, 0.0, 1e7, unit="s", read_only=True,
                            doc="stop after this much simulated time; 0 = run until stopped")
+    exit_ack_timeout: float = spec(2.0, 0.0, 3600.0, unit="s", read_only=True,
+                                   doc="at exit, wait up to this long for the reliable readers (a "
+                                       "recorder) to acknowledge every sample")
     sample_clock: str = spec("thread", choices=("thread", "timer"), read_only=True,
                              doc="real-time sample clock: its own thread on absolute deadlines, "
                                  "or an rclpy timer on the executor")
@@ -94,11 +97,6 @@ class PlantSimConfig:
 
     def __post_init__(self) -> None:
         check(self)
-
-
-ACK_WAIT_S = 2.0
-"""At exit the plant waits up to this long (s) for its reliable readers (a recorder) to
-acknowledge its samples (``fjm_control/ros/spin.py``, ``wait_for_acks``)."""
 
 
 class PlantSimNode(Node):
@@ -118,7 +116,7 @@ class PlantSimNode(Node):
         device.open()
         self.core = DriverCore(device, Guard(device.output_limit, c.command_timeout,
                                              math.radians(c.hub_limit_deg) if c.hub_limit_deg > 0 else None))
-        self.ack_wait_s = ACK_WAIT_S
+        self.ack_wait_s = c.exit_ack_timeout
         self.stats = LoopStats(self.dt, c.latency_warning, 0.0 if c.lockstep else c.max_command_age)
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)

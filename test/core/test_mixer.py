@@ -99,6 +99,18 @@ def test_primary_policy_publishes_on_the_primary_and_holds_the_others():
     assert m.inputs["nc"].missed == 1
 
 
+def test_primary_never_sums_an_answer_to_a_later_sample_into_an_earlier_one():
+    """The primary lagging: nc's answer to sample 3 waits for sample 3; sample 2 holds nc's
+    answer to sample 1."""
+    m = mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy="primary")
+    m.offer("nc", 0.001, 1.0, 0.001)
+    assert m.offer("pd", 0.001, 2.0, 0.001) == [(0.001, 3.0, ("pd", "nc"))]
+    assert m.offer("nc", 0.003, 40.0, 0.0025) == []
+    assert m.offer("pd", 0.002, 2.0, 0.003) == [(0.002, 3.0, ("pd", "nc"))]
+    assert m.offer("pd", 0.003, 2.0, 0.0035) == [(0.003, 42.0, ("pd", "nc"))]
+    assert m.counts()["nc"] == {"on_time": 2, "held": 1, "missed": 0}
+
+
 def test_unknown_policy():
     with pytest.raises(ValueError, match="primary"):
         mixer(["a"], 1.0, 1.0, policy="vote")

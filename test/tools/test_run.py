@@ -4,7 +4,10 @@ import pathlib
 
 import pytest
 
-from fjm_control.tools.run import LOCKSTEP_TIMEOUT_S, RunSpec, composed_args, config_file, main, node_args
+import numpy as np
+
+from fjm_control.tools.run import (LOCKSTEP_ACK_WAIT_S, LOCKSTEP_STARTUP_S, LOCKSTEP_TIMEOUT_S, RunSpec, composed_args,
+                                   config_file, lockstep_faults, main, node_args)
 
 
 def test_the_spec_resolves_the_schemes_parameter_file():
@@ -52,7 +55,22 @@ def test_a_lockstep_run_waits_for_late_commands_instead_of_applying_0v(tmp_path)
     the offline loop); real-time runs keep the plant's default."""
     lock = node_args("plant_sim", RunSpec("pd_flc", 1.0, True), tmp_path)
     assert f"lockstep_timeout:={LOCKSTEP_TIMEOUT_S!r}" in lock and LOCKSTEP_TIMEOUT_S >= 30.0
-    assert not any("lockstep_timeout" in a for a in node_args("plant_sim", RunSpec("pd_flc", 1.0), tmp_path))
+    assert f"startup_timeout:={LOCKSTEP_STARTUP_S!r}" in lock and LOCKSTEP_STARTUP_S >= 300.0
+    assert f"exit_ack_timeout:={LOCKSTEP_ACK_WAIT_S!r}" in lock and LOCKSTEP_ACK_WAIT_S >= 30.0
+    real = node_args("plant_sim", RunSpec("pd_flc", 1.0), tmp_path)
+    assert not any(k in a for a in real for k in ("lockstep_timeout", "startup_timeout", "exit_ack_timeout"))
+
+
+def test_a_lockstep_record_must_hold_every_sample_on_the_grid_and_no_timeout():
+    grid = np.arange(5, dtype=np.int64) * 1_000_000
+    assert lockstep_faults(grid, 5, 1_000_000, {"lockstep_timeouts": 0}) == []
+    assert lockstep_faults(grid, 5, 1_000_000, None) == []
+    assert lockstep_faults(grid[:3], 5, 1_000_000, None) == [
+        "recorded 3 samples of 5: 2 missing, 0 off the grid; first missing 0.003 s, last 0.004 s"]
+    assert lockstep_faults(grid + 1_000_000, 5, 1_000_000, None) == [
+        "recorded 5 samples of 5: 1 missing, 1 off the grid; first missing 0.000 s, last 0.000 s"]
+    assert lockstep_faults(grid, 5, 1_000_000, {"lockstep_timeouts": 1}) == [
+        "the plant applied 0 V 1 times, on a lock-step timeout (plant_sim.log)"]
 
 
 def test_the_plant_gets_the_schemes_stale_answer_bound_unless_a_parameter_file_names_one(tmp_path):
