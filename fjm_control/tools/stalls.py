@@ -54,6 +54,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from fjm_control.core.graph import SAMPLE_READERS
+from fjm_control.core.params import specs
+from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
 from fjm_plant_sim.stats import GAP_S
 from fjm_control.ros.entry import stop_signals_held
 from fjm_control.tools.shm import clean_shm, shm_entries
@@ -80,12 +82,15 @@ CMD, LOOP = "command stream", "plant loop"
 """The sources of a gap: no command arrived at the plant, or its loop did not tick."""
 
 
+SAMPLE_CLOCKS = specs(PlantSimConfig)["sample_clock"].choices
+
+
 @dataclass(frozen=True)
 class StallSpec:
     """One transport's kill-and-restart run: ``kills`` ``kill -9``s; s: ``startup_s`` for the
     graph to come up, ``lead_s`` steady before the first kill, ``down_s`` from a kill to the
     restart, ``up_s`` from a restart to the next kill; ``rate_hz`` of the plant and the
-    sample-driven nodes. Checked on construction (ValueError)."""
+    sample-driven nodes; the plant's ``sample_clock``. Checked on construction (ValueError)."""
 
     transport: str
     kills: int = 20
@@ -94,6 +99,7 @@ class StallSpec:
     down_s: float = 1.0
     up_s: float = 5.0
     rate_hz: float = RATE_HZ
+    sample_clock: str = "thread"
 
     def __post_init__(self) -> None:
         if self.transport not in TRANSPORTS:
@@ -105,6 +111,8 @@ class StallSpec:
                 raise ValueError(f"{name} must be in (0, 600] s, got {getattr(self, name)!r}")
         if not (1.0 <= self.rate_hz <= 20000.0):
             raise ValueError(f"rate must be in [1, 20000] Hz, got {self.rate_hz!r}")
+        if self.sample_clock not in SAMPLE_CLOCKS:
+            raise ValueError(f"sample_clock must be one of {', '.join(SAMPLE_CLOCKS)}, got {self.sample_clock!r}")
 
     @property
     def planned_s(self) -> float:
@@ -236,7 +244,7 @@ def params_file(path: pathlib.Path, spec: StallSpec) -> pathlib.Path:
     times = ", ".join(repr(round(i * STEP_PERIOD_S, 3)) for i in range(n))
     steps = ", ".join(repr(STEP_DEG if i % 2 == 0 else -STEP_DEG) for i in range(n))
     path.write_text(
-        "plant_sim:\n  ros__parameters:\n    hub_limit_deg: 360.0\n"
+        f"plant_sim:\n  ros__parameters:\n    hub_limit_deg: 360.0\n    sample_clock: {spec.sample_clock}\n"
         f"reference:\n  ros__parameters:\n    step_times: [{times}]\n    steps_deg: [{steps}]\n"
         "zvdd_shaper:\n  ros__parameters:\n    shaper: zvdd\n"
         "pd_flc:\n  ros__parameters:\n    use_shaped_reference: true\n")

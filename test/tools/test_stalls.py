@@ -69,7 +69,7 @@ def test_the_table_has_one_row_per_transport_and_lists_the_stalls():
 
 
 @pytest.mark.parametrize("kw", [{"transport": "tcp"}, {"kills": 0}, {"down_s": 0.0}, {"up_s": -1.0},
-                                {"rate_hz": 0.5}])
+                                {"rate_hz": 0.5}, {"sample_clock": "tick"}])
 def test_a_stall_run_is_checked_on_construction(kw):
     with pytest.raises(ValueError):
         StallSpec(**({"transport": "shm"} | kw))
@@ -87,6 +87,10 @@ def test_the_nodes_get_the_run_settings_once_and_the_plant_waits_for_every_reade
     assert "wait_for_subscribers:=4" in sets and len([a for a in sets if a.startswith("wait_for")]) == 1
     assert f"stats_file:={tmp_path / 'plant_stats.json'}" in sets
     assert "use_shaped_reference: true" in (tmp_path / "stalls.yaml").read_text()
+    assert "sample_clock: thread" in (tmp_path / "stalls.yaml").read_text()
+    (tmp_path / "t").mkdir()
+    KillGraph(StallSpec("udp", kills=4, sample_clock="timer"), tmp_path / "t")
+    assert "sample_clock: timer" in (tmp_path / "t" / "stalls.yaml").read_text()
 
 
 def test_the_bench_report_of_a_stall_only_run_is_the_stall_table():
