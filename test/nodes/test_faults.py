@@ -486,8 +486,9 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     last), and no segment a node created left in /dev/shm unused (one that a live process of a
     concurrent test shares is not this run's leak). No probe runs in the test process:
     Fast DDS keeps the port segments a process has talked to until that process exits. The hub
-    latch is widened so that a loaded machine's sluggish loop cannot trip it (its 0 V would hide
-    a wrong order).
+    latch is off: its 0 V would hide a wrong order, and a loaded machine's loop, its commands
+    mostly stale, can swing the hub past any bound (an idle fresh-clone run tripped a 360 degree
+    latch beside the suite's other worker).
     The run names shared memory (``--transport shm``), the transport that leaves segments."""
     import re
 
@@ -498,7 +499,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     log = open(tmp_path / "fjm_run.log", "w")
     bag, out = tmp_path / "bag", tmp_path / "run"
     overlay = tmp_path / "overlay.yaml"
-    overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 360.0\n"
+    overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 0.0\n"
                        "reference:\n  ros__parameters:\n    steps_deg: [20.0]\n")
     run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", "60",
                             "--transport", "shm",
@@ -535,7 +536,6 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     joints = read_bag(bag).joints
     driven = int((joints.values[:, 4] != 0.0).sum())
     assert driven >= DRIVEN, f"the bag holds {driven} samples with a voltage applied; the probe saw {DRIVEN}"
-    assert json.loads((out / "logs" / "plant_stats.json").read_text()).get("hub_trips", 0) == 0
     last = joints.values[-5:, 4].tolist()
     assert last[-1] == 0.0, f"the plant stopped with {last[-1]} V applied (last efforts {last})"
     in_use = shm_in_use()

@@ -95,7 +95,9 @@ def test_traced_names_a_fresh_directory_meanwhile_and_restores_the_environment(m
 @pytest.mark.ros
 def test_a_traced_lockstep_run_marks_every_answered_sample_on_every_hop_in_causal_order(tmp_path):
     """Lock-step: the plant publishes a sample only after the command answering the last, so
-    each sample's marks are ordered along the path on the one monotonic clock."""
+    each sample's marks are ordered along the path on the one monotonic clock. The plant waits for
+    no answer to its last sample, so whether each node took that one in before ``fjm run``
+    stopped it is a race, not judged."""
     import json
     import subprocess
 
@@ -115,5 +117,6 @@ def test_a_traced_lockstep_run_marks_every_answered_sample_on_every_hop_in_causa
     b = budget(marks)
     assert published - 1 <= b["samples"] <= published
     assert all(r["p50"] >= 0.0 and r["tail"] >= 0.0 for r in b["segments"].values())
-    assert set(marks[("nc_flc", "in")]) == set(marks[("pd_flc", "in")])
-    assert set(marks[("mixer", "in:nc_flc")]) <= set(marks[("mixer", "pub")])
+    last = {max(marks[("plant_sim", "pub")])}
+    assert set(marks[("nc_flc", "in")]) - last == set(marks[("pd_flc", "in")]) - last
+    assert set(marks[("mixer", "in:nc_flc")]) - last <= set(marks[("mixer", "pub")])
