@@ -477,11 +477,17 @@ def shm_owned(pid: int) -> set[str]:
 DRIVEN_PROBE = pathlib.Path(__file__).parents[1] / "driven_probe.py"
 DRIVEN = 300
 """Samples with a voltage applied that the plant must report before the SIGINT."""
+SQUARE_WAVE = ("reference:\n  ros__parameters:\n"
+               f"    step_times: [{', '.join(f'{float(t)!r}' for t in range(120))}]\n"
+               f"    steps_deg: [{', '.join('20.0' if t % 2 == 0 else '-20.0' for t in range(120))}]\n")
+"""A +-20 degree step every second: the loop keeps being driven. After one step a settled loop
+applies exactly 0 V, so a loaded machine, its answers mostly stale, reported 233 driven samples
+of a single step's transient in two minutes."""
 
 
 def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     """SIGINT to ``fjm run`` once the plant has reported :data:`DRIVEN` samples with a voltage
-    applied after a 20 degree step (a probe process sees them; it runs on UDP and exits first):
+    applied, following :data:`SQUARE_WAVE` (a probe process sees them; it runs on UDP and exits first):
     exit 130, no node left, the bag holds those samples and ends at 0 V (its recorder stops
     last), and no segment a node created left in /dev/shm unused (one that a live process of a
     concurrent test shares is not this run's leak). No probe runs in the test process:
@@ -499,8 +505,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     log = open(tmp_path / "fjm_run.log", "w")
     bag, out = tmp_path / "bag", tmp_path / "run"
     overlay = tmp_path / "overlay.yaml"
-    overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 0.0\n"
-                       "reference:\n  ros__parameters:\n    steps_deg: [20.0]\n")
+    overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 0.0\n" + SQUARE_WAVE)
     run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", "60",
                             "--transport", "shm",
                             "--out", str(out), "--bag", str(bag), "--params-file", str(overlay)],
