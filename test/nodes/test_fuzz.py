@@ -628,10 +628,12 @@ def test_mixer_survives_malformed_commands(graph, tmp_path):
 def test_plant_survives_malformed_commands(graph, tmp_path):
     """plant_sim in real time at 1 kHz with a 10 V limit: a malformed command is never applied.
 
-    The watchdog is widened to 20 ms and ``max_command_age`` is off: this test sends one good
-    command per example and waits for it, and under load the sample clock can run more than the
-    default 3 ms behind its receipt, or the probe answer a sample more than 4 ms old (the plant
-    then rightly drops it); both have tests of their own."""
+    The watchdog is widened to 0.5 s and ``max_command_age`` is off: this test sends one good
+    command per example and waits for it, and under load the sample clock can stall for longer
+    than the default 3 ms after its receipt (a 20 ms watchdog expired so once, beside two busy
+    loops), or the probe answer a sample more than 4 ms old (the plant then rightly drops it);
+    both have tests of their own. Every sample since the command is searched for it, however
+    many the probe takes in at once."""
     JointState, _ = ros()
     probe, procs = graph
     node = probe.node
@@ -651,10 +653,10 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
     node.create_subscription(JointState, JOINT_STATES, on_sample, deep_qos())
     stats = tmp_path / "plant_stats.json"
     procs.start("plant_sim", "plant_sim", "-p", f"voltage_limit:={limit}", "-p", "wait_for_subscribers:=1",
-                "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}", "-p", "command_timeout:=0.02",
+                "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}", "-p", "command_timeout:=0.5",
                 "-p", "max_command_age:=0.0")
     applied = {0.0}
-    state = {"last": None, "n_bad": 0, "sign": 1.0}
+    state = {"last": None, "n_bad": 0, "sign": 1.0, "from": 0}
     sent = collections.Counter()
 
     def command(sec, nanosec, effort, names=("hub",)):
@@ -665,6 +667,7 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
         pub.publish(m)
 
     def send_good(v):
+        state["from"] = len(samples)
         ns = samples[-1][0]
         command(*divmod(ns, 1_000_000_000), [v])
         applied.add(v)
@@ -672,7 +675,7 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
         return ns
 
     def shows(v, after):
-        return any(s > after and e == v for s, e in samples[-50:])
+        return any(s > after and e == v for s, e in samples[state["from"]:])
 
     assert probe.spin_until(lambda: len(samples) > 10 and pub.get_subscription_count(), 30.0)
     started = time.monotonic()
