@@ -475,8 +475,11 @@ def shm_owned(pid: int) -> set[str]:
 
 
 DRIVEN_PROBE = pathlib.Path(__file__).parents[1] / "driven_probe.py"
-DRIVEN = 300
-"""Samples with a voltage applied that the plant must report before the SIGINT."""
+DRIVEN = 100
+"""Samples with a voltage applied that the plant must report before the SIGINT: the run drove the
+plant, so its last 0 V shows the stop order. The plant accepts answers up to 50 ms old here:
+beside two busy loops the default bound (the delay margin) dropped most, and 60 s of the square
+wave gave 260 driven samples."""
 SQUARE_WAVE = ("reference:\n  ros__parameters:\n"
                f"    step_times: [{', '.join(f'{float(t)!r}' for t in range(120))}]\n"
                f"    steps_deg: [{', '.join('20.0' if t % 2 == 0 else '-20.0' for t in range(120))}]\n")
@@ -505,7 +508,8 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     log = open(tmp_path / "fjm_run.log", "w")
     bag, out = tmp_path / "bag", tmp_path / "run"
     overlay = tmp_path / "overlay.yaml"
-    overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 0.0\n" + SQUARE_WAVE)
+    overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 0.0\n    max_command_age: 0.05\n"
+                       + SQUARE_WAVE)
     run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", "60",
                             "--transport", "shm",
                             "--out", str(out), "--bag", str(bag), "--params-file", str(overlay)],
