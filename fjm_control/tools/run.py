@@ -550,6 +550,13 @@ def response_window(schedule, stamps: np.ndarray, duration: float) -> tuple[int,
     return start, end
 
 
+def _num(value: float | None, fmt: str, undefined: str) -> str:
+    """``value`` as ``fmt`` (a format spec, a space, the unit), or ``undefined`` for a metric that is
+    not defined (None, JSON null)."""
+    spec, unit = fmt.split(" ", 1)
+    return f"{format(value, spec)} {unit}" if value is not None else undefined
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="fjm run", description=__doc__.split("\n\n")[0])
     ap.add_argument("--scheme", choices=SCHEMES, default="pd_flc_flc")
@@ -595,8 +602,9 @@ def main(argv: list[str] | None = None) -> int:
     m = result["schemes"][a.scheme]
     r = result["run"]
     print(f"recorded {r['samples']} samples after the step ({r['recorded']} in all) in {r['wall_s']:.1f} s")
-    print(f"rise {m['rise_time_s']:.3f} s, settling (5 %) {m['settling_time_s']:.3f} s, overshoot "
-          f"{m['overshoot_pct']:.2f} %, max |deflection| {m['max_abs_deflection_deg']:.2f} deg")
+    print(f"rise {_num(m['rise_time_s'], '.3f s', 'never')}, settling (5 %) "
+          f"{_num(m['settling_time_s'], '.3f s', 'not within the run')}, overshoot "
+          f"{_num(m['overshoot_pct'], '.2f %', 'n/a')}, max |deflection| {_num(m['max_abs_deflection_deg'], '.2f deg', 'n/a')}")
     print("modes: " + ", ".join(f"{x['freq_hz']:.2f} Hz @ {x['magnitude_db']:.1f} dB" for x in m["modes"]
                                 if x["freq_hz"] is not None))
     lat = r.get("plant", {}).get("latency_us")

@@ -35,6 +35,21 @@ def test_the_spec_never_overwrites_a_bag(tmp_path):
         RunSpec("pd_flc", 1.0, bag=tmp_path)
 
 
+def test_a_run_whose_response_never_settles_prints_its_metrics(monkeypatch, capsys):
+    """A loop that never drove the plant (every answer stale) has no rise or settling time: the
+    summary says so instead of a traceback."""
+    from fjm_control.tools import run as fjm_run
+
+    metrics = {"rise_time_s": None, "settling_time_s": None, "overshoot_pct": 0.0,
+               "max_abs_deflection_deg": 0.0, "modes": [{"freq_hz": None, "magnitude_db": None}]}
+    result = {"schemes": {"pd_flc_flc": metrics},
+              "run": {"samples": 10, "recorded": 12, "wall_s": 1.0, "delay_margin_ms": 5.0}}
+    monkeypatch.setattr(fjm_run, "run", lambda spec, log=print, progress=None: result)
+    assert main(["--duration", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "rise never, settling (5 %) not within the run, overshoot 0.00 %, max |deflection| 0.00 deg" in out
+
+
 def test_an_invalid_spec_is_exit_code_2(capsys):
     assert main(["--rate", "0"]) == 2
     assert capsys.readouterr().err == "fjm run: rate must be in [1, 20000] Hz, got 0.0\n"
