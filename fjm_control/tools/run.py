@@ -465,7 +465,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     if len(stamps) < 10:
         raise RuntimeError(f"recorded only {len(stamps)} samples; logs in {logdir}")
     start, end = response_window(rec.schedule, stamps, duration)
-    plant_stats = json.loads((logdir / "plant_stats.json").read_text()) if (logdir / "plant_stats.json").exists() else None
+    stats_path = logdir / "plant_stats.json"
+    plant_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
     if lockstep:
         faults = lockstep_faults(stamps, n_expected, int(round(1e9 / rate)), plant_stats)
         if faults:
@@ -550,11 +551,10 @@ def response_window(schedule, stamps: np.ndarray, duration: float) -> tuple[int,
     return start, end
 
 
-def _num(value: float | None, fmt: str, undefined: str) -> str:
-    """``value`` as ``fmt`` (a format spec, a space, the unit), or ``undefined`` for a metric that is
-    not defined (None, JSON null)."""
-    spec, unit = fmt.split(" ", 1)
-    return f"{format(value, spec)} {unit}" if value is not None else undefined
+def _num(value: float | None, fmt: str, unit: str, undefined: str) -> str:
+    """``value`` in ``fmt`` and its ``unit``, or ``undefined`` for a metric that is not defined
+    (None, JSON null)."""
+    return f"{value:{fmt}} {unit}" if value is not None else undefined
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -602,9 +602,10 @@ def main(argv: list[str] | None = None) -> int:
     m = result["schemes"][a.scheme]
     r = result["run"]
     print(f"recorded {r['samples']} samples after the step ({r['recorded']} in all) in {r['wall_s']:.1f} s")
-    print(f"rise {_num(m['rise_time_s'], '.3f s', 'never')}, settling (5 %) "
-          f"{_num(m['settling_time_s'], '.3f s', 'not within the run')}, overshoot "
-          f"{_num(m['overshoot_pct'], '.2f %', 'n/a')}, max |deflection| {_num(m['max_abs_deflection_deg'], '.2f deg', 'n/a')}")
+    print(f"rise {_num(m['rise_time_s'], '.3f', 's', 'never')}, settling (5 %) "
+          f"{_num(m['settling_time_s'], '.3f', 's', 'not within the run')}, overshoot "
+          f"{_num(m['overshoot_pct'], '.2f', '%', 'n/a')}, max |deflection| "
+          f"{_num(m['max_abs_deflection_deg'], '.2f', 'deg', 'n/a')}")
     print("modes: " + ", ".join(f"{x['freq_hz']:.2f} Hz @ {x['magnitude_db']:.1f} dB" for x in m["modes"]
                                 if x["freq_hz"] is not None))
     lat = r.get("plant", {}).get("latency_us")

@@ -54,7 +54,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 from fjm_control.core.graph import SAMPLE_READERS
-from fjm_control.core.params import specs
 from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
 from fjm_plant_sim.stats import GAP_S
 from fjm_control.ros.entry import stop_signals_held
@@ -82,15 +81,13 @@ CMD, LOOP = "command stream", "plant loop"
 """The sources of a gap: no command arrived at the plant, or its loop did not tick."""
 
 
-SAMPLE_CLOCKS = specs(PlantSimConfig)["sample_clock"].choices
-
-
 @dataclass(frozen=True)
 class StallSpec:
     """One transport's kill-and-restart run: ``kills`` ``kill -9``s; s: ``startup_s`` for the
     graph to come up, ``lead_s`` steady before the first kill, ``down_s`` from a kill to the
     restart, ``up_s`` from a restart to the next kill; ``rate_hz`` of the plant and the
-    sample-driven nodes; the plant's ``sample_clock``. Checked on construction (ValueError)."""
+    sample-driven nodes; the plant's ``sample_clock`` (checked by :class:`PlantSimConfig`). Checked
+    on construction (ValueError)."""
 
     transport: str
     kills: int = 20
@@ -111,8 +108,7 @@ class StallSpec:
                 raise ValueError(f"{name} must be in (0, 600] s, got {getattr(self, name)!r}")
         if not (1.0 <= self.rate_hz <= 20000.0):
             raise ValueError(f"rate must be in [1, 20000] Hz, got {self.rate_hz!r}")
-        if self.sample_clock not in SAMPLE_CLOCKS:
-            raise ValueError(f"sample_clock must be one of {', '.join(SAMPLE_CLOCKS)}, got {self.sample_clock!r}")
+        PlantSimConfig(sample_clock=self.sample_clock)
 
     @property
     def planned_s(self) -> float:
