@@ -1,18 +1,19 @@
 """Fixtures shared by the tests (process-level domains, the identification tests' model modes and
-estimates); the ``ros`` marker on every test that starts ROS processes or rclpy nodes; /dev/shm
-left as found."""
+estimates); the ``ros`` marker on every test that starts ROS processes or rclpy nodes and the
+``slow`` marker (seconds per test, no ROS); /dev/shm left as found."""
 
 from __future__ import annotations
 
 import pathlib
+from typing import TYPE_CHECKING
 
 import pytest
 
-from fjm_control.offline.free_oscillation import ModeEstimate, identify_mode
-from fjm_control.offline.model_mode import ModelMode, model_mode
-from identify_cases import recorded
 from fjm_control.tools.shm import clean_shm, shm_entries
-from rosgraph import env_for, new_domain
+
+if TYPE_CHECKING:
+    from fjm_control.offline.free_oscillation import ModeEstimate
+    from fjm_control.offline.model_mode import ModelMode
 
 ROS_DIRS = ("ros", "nodes")
 """Layers whose every test starts ROS processes or rclpy nodes. Elsewhere a module that does says
@@ -24,6 +25,8 @@ TEST = pathlib.Path(__file__).resolve().parent
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "ros: starts ROS processes or rclpy nodes (deselect: -m 'not ros')")
+    config.addinivalue_line("markers", "slow: seconds per test without ROS (oracle sweeps, bag files, CLI "
+                                       "subprocesses); the edit-test loop runs -m 'not ros and not slow'")
 
 
 def _ros_module(path: pathlib.Path) -> bool:
@@ -85,6 +88,8 @@ def pytest_sessionfinish(session):
 @pytest.fixture
 def domain(monkeypatch, tmp_path):
     """A private DDS domain for this test, set in the environment the test's processes inherit."""
+    from rosgraph import env_for, new_domain
+
     d = new_domain()
     for k, v in env_for(d, tmp_path).items():
         monkeypatch.setenv(k, v)
@@ -93,11 +98,16 @@ def domain(monkeypatch, tmp_path):
 
 @pytest.fixture(scope="module")
 def models() -> dict[str, ModelMode]:
+    from fjm_control.offline.model_mode import model_mode
+
     return {p: model_mode(p) for p in ("paper", "srv02")}
 
 
 @pytest.fixture(scope="module")
 def estimates() -> dict[str, ModeEstimate]:
+    from fjm_control.offline.free_oscillation import identify_mode
+    from identify_cases import recorded
+
     out = {}
     for prof, dur in (("paper", 5.0), ("srv02", 8.0)):
         t, al, th, ref = recorded(prof, dur)

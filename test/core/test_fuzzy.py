@@ -412,6 +412,7 @@ def _dense_moments(shapes, levels, lo, hi, n=1_000_001):
     return np.trapezoid(agg, x), np.trapezoid(agg * x, x)
 
 
+@pytest.mark.slow
 def test_general_path_against_dense_integration():
     shapes = [(0.0, 0.0, 0.3, 1.0), (0.0, 1.0, 1.0, 2.0), (0.5, 1.5, 1.5, 2.5),
               (0.8, 1.0, 1.6, 3.0), (2.2, 2.6, 3.0, 3.0)]
@@ -569,6 +570,7 @@ def test_nc_output_finite_and_bounded(alpha, rate):
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(0.0, 1.0), min_size=5, max_size=5),
        st.floats(0.05, 0.45), st.floats(0.5, 0.95))
+@pytest.mark.slow
 def test_moments_fast_equals_general_any_partition(levels, inner, outer):
     eng = Mamdani(nc_flc_rulebase(1.0, 1.0, 1.0, inner, outer))
     fa, fm = eng.moments(levels)
@@ -617,6 +619,7 @@ def _compiled_entries():
     return _compile.cache_info().currsize
 
 
+@pytest.mark.slow
 def test_fifty_retunes_keep_the_compile_cache_bounded_and_results_identical():
     assert 1 <= COMPILE_CACHE_SIZE < 50
     probe = [(0.3, 0.004, 0.1), (-0.05, 0.011, 0.5), (1.5, -0.02, 2.0), (0.0, 0.0, 0.0)]

@@ -91,6 +91,8 @@ from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 
 pytestmark = pytest.mark.filterwarnings(
     "ignore:Passing more than 2 positional arguments to np.maximum:DeprecationWarning")
+sweep = pytest.mark.slow
+"""The 500-input sweeps on 20001-point grids (about 13 s per rule base)."""
 
 N = 20001
 N_INPUTS = 500
@@ -265,12 +267,14 @@ def oracle(request):
     return _run(nc_flc_rulebase(*NC_RANGES), seed=2)
 
 
+@sweep
 def test_input_count(oracle):
     """Every input was evaluated on both sides (the oracle's run time is printed: timing is the bench's)."""
     assert len(oracle["rows"]) == N_INPUTS
     print(f"\noracle: {N_INPUTS} inputs in {oracle['seconds']:.1f} s")
 
 
+@sweep
 def test_both_sides_see_the_same_clamped_inputs(oracle):
     rows = oracle["rows"]
     assert all(r["seen"] == r["xc"] for r in rows)
@@ -280,6 +284,7 @@ def test_both_sides_see_the_same_clamped_inputs(oracle):
     assert n_out >= 100
 
 
+@sweep
 def test_no_fire_inputs_agree(oracle):
     """skfuzzy omits the output exactly where no rule fires; ours returns 0.0 there."""
     rows = oracle["rows"]
@@ -292,11 +297,13 @@ def test_no_fire_inputs_agree(oracle):
         assert len(silent) >= 20
 
 
+@sweep
 def test_derived_bound_is_below_tolerance(oracle):
     bounds = [r["bound"] for r in oracle["rows"] if r["sk"] is not None]
     assert max(bounds) < TOL
 
 
+@sweep
 def test_agreement_within_derived_bound(oracle):
     rb = oracle["rb"]
     half = rb.output.hi
@@ -311,6 +318,7 @@ def test_agreement_within_derived_bound(oracle):
     assert worst > 0.0
 
 
+@sweep
 def test_breakpoint_grid_agrees_to_rounding(oracle):
     """At breakpoint x breakpoint inputs the difference is the derived bound or float rounding."""
     rb = oracle["rb"]

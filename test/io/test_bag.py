@@ -27,6 +27,7 @@ def offline():
     return simulate("pd_flc_flc", duration=3.0, nc=NC_FLC_LITERAL)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_round_trip_is_exact_and_metadata_counts_messages(tmp_path, offline, storage):
     bag = tmp_path / "run"
@@ -163,6 +164,7 @@ def _ros2_bag_record(path: pathlib.Path, run, distro: str, storage: str, rng: np
     meta_path.write_text(yaml.safe_dump(meta))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("distro,storage", [("kilted", "mcap"), ("jazzy", "sqlite3"), ("jazzy", "mcap")])
 def test_a_bag_from_ros2_bag_record_reports_the_same_metrics(tmp_path, offline, distro, storage):
     bag = tmp_path / "rosbag2_2026_12_13-20_00_00"
@@ -178,6 +180,7 @@ def test_a_bag_from_ros2_bag_record_reports_the_same_metrics(tmp_path, offline, 
     assert got["modes"] == want["modes"]
 
 
+@pytest.mark.slow
 def test_a_window_ends_where_control_ends(tmp_path, offline):
     """The samples after the last command (the plant coasting at 0 V) are not the response: the
     window ends one period after the last mixed command, or ``control_duration`` after the step."""
@@ -196,6 +199,7 @@ def test_a_window_ends_where_control_ends(tmp_path, offline):
     assert analyse(read_bag(tmp_path / "all"))["steps"][0]["samples"] == len(offline.t)
 
 
+@pytest.mark.slow
 def test_report_finds_every_step_and_measures_each_window(tmp_path):
     sch_rel = StepSchedule.from_degrees([0.0, 3.0, 6.0], [50.0, 20.0, 40.0])
     run = simulate("pd_flc", duration=8.0, reference=sch_rel)
@@ -216,6 +220,7 @@ def test_report_finds_every_step_and_measures_each_window(tmp_path):
     assert len(r.steps()) == 3
 
 
+@pytest.mark.slow
 def test_report_writes_four_figures_and_json(tmp_path, offline, capsys):
     write_run(tmp_path / "b", offline)
     assert report_main([str(tmp_path / "b"), "--out", str(tmp_path / "fig"), "--json"]) == 0
@@ -228,6 +233,7 @@ def test_report_writes_four_figures_and_json(tmp_path, offline, capsys):
     assert set(out["schemes"]["pd_flc_flc"]) == {*METRIC_KEYS, "modes"}
 
 
+@pytest.mark.slow
 def test_lost_samples_and_duplicates_are_visible(tmp_path, offline):
     write_run(tmp_path / "b", offline, skip={100, 101, 102})
     r = read_bag(tmp_path / "b")
@@ -235,6 +241,7 @@ def test_lost_samples_and_duplicates_are_visible(tmp_path, offline):
     assert int(np.max(np.diff(r.joints.stamp_ns))) == 4_000_000
 
 
+@pytest.mark.slow
 def test_modes_at_reads_levels_at_given_frequencies(tmp_path, offline, capsys):
     write_run(tmp_path / "b", offline)
     assert report_main([str(tmp_path / "b"), "--modes-at", "2.9,8.5", "--json"]) == 0

@@ -37,6 +37,7 @@ def test_each_delay_up_to_the_margin_passes_and_the_next_fails(scheme):
     assert m.ms == pytest.approx(m.samples * 1.0)
 
 
+@pytest.mark.slow
 def test_margins_at_500_hz_are_whole_periods_and_the_default_warning_is_half_the_smallest():
     ms = margins_ms(2e-3)
     assert set(ms) == set(SCHEMES) and all(v % 2.0 == 0.0 for v in ms.values())

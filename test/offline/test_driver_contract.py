@@ -147,6 +147,7 @@ def test_a_slow_watchdog_fails():
     assert wd.figures["zero_after_s"] > 0.1
 
 
+@pytest.mark.slow
 def test_a_declared_clamp_the_driver_does_not_have_fails_and_none_declared_is_not_applicable():
     c = dc.Contract(voltage_limit=4.0, hub_limit=math.radians(90), passive_s=1.0)
     verdicts, _ = loopback("paper", None, contract=c)

@@ -28,6 +28,7 @@ def fake_run(offsets):
     return run_graph, calls
 
 
+@pytest.mark.slow
 def test_recorded_runs_are_judged_against_the_offline_one_sample_response_on_both_tolerances():
     inside = (CRITERION.overshoot_pts * 0.9, -CRITERION.max_deflection_deg * 0.9)
     offsets = [inside, (CRITERION.overshoot_pts * 1.1, 0.0),

@@ -17,6 +17,7 @@ def calibrated():
     return run_all("calibrated")
 
 
+@pytest.mark.slow
 def test_json_schema_from_the_cli():
     out = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "reproduce", "--json"],
                          capture_output=True, text=True, check=True).stdout
@@ -32,6 +33,7 @@ def test_json_schema_from_the_cli():
         assert all(set(x) == {"freq_hz", "magnitude_db"} for x in m["modes"])
 
 
+@pytest.mark.slow
 def test_literal_switch_and_bad_choice():
     out = subprocess.run([sys.executable, "-m", "fjm_control.tools.cli", "reproduce", "--json",
                           "--nc-flc", "literal", "--duration", "2"],
@@ -85,6 +87,7 @@ def test_table_lists_every_scheme_and_the_paper_numbers(calibrated):
         assert label in text
 
 
+@pytest.mark.slow
 def test_figures_are_written(tmp_path, calibrated):
     from fjm_control.tools.reproduce import write_figures
 
