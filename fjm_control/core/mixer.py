@@ -15,6 +15,9 @@ Pure logic behind the ``mixer`` node: every input command carries the stamp
   that sample, never summed into an earlier one. The critical path is then
   the primary's alone (real-time runs).
 
+The first input's answer repeated for the sample last published (a lock-step re-send: the plant
+repeats a sample whose command it has not received) repeats that output, counted in
+``repeated``; any other answer to a published sample only counts as that input's newest.
 The sum is clamped to ``voltage_limit``; a non-finite input is refused where it arrives.
 Each input's stamps must not go backwards: a command older than the same
 input's previous one is ignored (see :meth:`Mixer.in_order`) and does not
@@ -77,6 +80,8 @@ class Mixer:
         self._t0: float | None = None
         self._pending: dict[float, dict[str, float]] = {}
         self._last_out: float | None = None
+        self._last_ready: tuple[float, float, tuple[str, ...]] | None = None
+        self.repeated = 0
 
     def counts(self) -> dict[str, dict[str, int]]:
         """Per input, over the outputs so far: ``on_time`` (its answer to that very sample was
@@ -108,6 +113,9 @@ class Mixer:
         inp.last_seen = now
         inp.last_stamp = stamp
         if self._last_out is not None and stamp <= self._last_out:
+            if stamp == self._last_out and name == self.primary and self._last_ready is not None:
+                self.repeated += 1
+                return [self._last_ready]
             self._prior[name] = volts
             return []
         self._pending.setdefault(stamp, {})[name] = volts
@@ -143,7 +151,8 @@ class Mixer:
             used.append(n)
         self._prior |= got
         self._last_out = stamp
-        return [(stamp, self.clamp(math.fsum(parts)), tuple(used))]
+        self._last_ready = (stamp, self.clamp(math.fsum(parts)), tuple(used))
+        return [self._last_ready]
 
     def flush(self, now: float) -> list[tuple[float, float, tuple[str, ...]]]:
         """Samples now complete, oldest first: each live input answered them or a later sample."""
@@ -163,6 +172,7 @@ class Mixer:
             total = math.fsum(got.values())
             ready.append((st, self.clamp(total), tuple(n for n in self.inputs if n in got)))
             self._last_out = st
+            self._last_ready = ready[-1]
         return ready
 
     def clamp(self, volts: float) -> float:

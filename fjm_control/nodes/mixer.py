@@ -75,11 +75,12 @@ class MixerNode(Node):
     def on_exit(self) -> None:
         counts = self.mixer.counts()
         missed = {n: c["missed"] for n, c in counts.items()}
-        self.get_logger().info(f"mixer stopping: {self.published} commands, samples missing an input "
+        self.get_logger().info(f"mixer stopping: {self.published} commands ({self.mixer.repeated} repeated for "
+                               f"a re-sent sample), samples missing an input "
                                f"{missed}, bad input totals {self.bad.report()}")
         if self.stats_file:
             with open(self.stats_file, "w") as f:
-                json.dump({"commands": self.published, "inputs": counts}, f)
+                json.dump({"commands": self.published, "repeated": self.mixer.repeated, "inputs": counts}, f)
         self.trace.save()
 
     def publish(self, ready: list) -> None:

@@ -143,11 +143,20 @@ PARTS = ("core", "graph", "stalls", "link", "recorded", "hops")
 """What ``--only`` selects: (a)-(b), (c)-(e), (f), (g), (h), (i)."""
 HOP_CASES: dict[str, dict] = {"separate": {}, "separate_bag": {"bag": True}}
 """Part (i)'s traced runs (:func:`_live` settings)."""
-BEST_EFFORT = {node: {f"qos_overrides.{topic}.subscription.reliability": "best_effort" for topic in topics}
-               for node, topics in (("plant_sim", (VOLTAGE_CMD,)), ("pd_flc", (JOINT_STATES,)),
-                                    ("nc_flc", (JOINT_STATES,)),
-                                    ("mixer", (CMD_PREFIX + "pd_flc", CMD_PREFIX + "nc_flc")))}
+LOOP_READERS = (("plant_sim", (VOLTAGE_CMD,)), ("pd_flc", (JOINT_STATES,)), ("nc_flc", (JOINT_STATES,)),
+                ("mixer", (CMD_PREFIX + "pd_flc", CMD_PREFIX + "nc_flc")))
+"""The loop's readers of the bench's scheme: (node, topics)."""
+
+
+def _reader_qos(key: str, value) -> dict[str, dict]:
+    return {node: {f"qos_overrides.{topic}.subscription.{key}": value for topic in topics}
+            for node, topics in LOOP_READERS}
+
+
+BEST_EFFORT = _reader_qos("reliability", "best_effort")
 """The loop's readers best-effort (:data:`fjm_control.ros.qos.LOOP_OVERRIDES`), the writers reliable."""
+NEWEST_ONLY = _reader_qos("depth", 1)
+"""The loop's readers one sample deep: a reader that fell behind takes the newest sample, not its backlog."""
 VARIANTS: dict[str, dict] = {
     "separate": {},
     "separate_bag": {"bag": True},
@@ -162,6 +171,8 @@ VARIANTS: dict[str, dict] = {
     "separate_udp": {"transport": "udp"},
     "separate_best_effort": {"params": BEST_EFFORT},
     "separate_bag_best_effort": {"bag": True, "params": BEST_EFFORT},
+    "separate_newest_only": {"params": NEWEST_ONLY},
+    "separate_bag_newest_only": {"bag": True, "params": NEWEST_ONLY},
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
     "composed_bag": {"composed": True, "bag": True},

@@ -52,10 +52,10 @@ def test_an_input_that_skipped_a_sample_is_not_waited_for():
     assert m.offer("pd", 0.002, 2.0, 0.002) == [(0.002, 3.0, ("pd", "nc"))]
 
 
-def test_old_and_duplicate_samples_are_ignored():
+def test_old_samples_are_ignored_and_a_duplicate_repeats_the_published_output():
     m = mixer(["pd"], timeout=1.0, limit=100.0)
     assert m.offer("pd", 1.0, 1.0, 0.0) == [(1.0, 1.0, ("pd",))]
-    assert m.offer("pd", 1.0, 9.0, 0.0) == []
+    assert m.offer("pd", 1.0, 9.0, 0.0) == [(1.0, 1.0, ("pd",))]
     assert m.offer("pd", 0.5, 9.0, 0.0) == []
 
 
@@ -109,6 +109,20 @@ def test_primary_never_sums_an_answer_to_a_later_sample_into_an_earlier_one():
     assert m.offer("pd", 0.002, 2.0, 0.003) == [(0.002, 3.0, ("pd", "nc"))]
     assert m.offer("pd", 0.003, 2.0, 0.0035) == [(0.003, 42.0, ("pd", "nc"))]
     assert m.counts()["nc"] == {"on_time": 2, "held": 1, "missed": 0}
+
+
+@pytest.mark.parametrize("policy", ["primary", "aligned", "all"])
+def test_a_resent_sample_gets_the_published_output_again(policy):
+    """Lock-step: a command lost on its way to the plant is sent again when the plant re-sends its
+    sample and the first input answers it again; the others' repeats publish nothing."""
+    m = mixer(["pd", "nc"], timeout=0.005, limit=100.0, policy=policy)
+    assert m.offer("nc", 0.001, 1.0, 0.001) == []
+    assert m.offer("pd", 0.001, 2.0, 0.001) == [(0.001, 3.0, ("pd", "nc"))]
+    assert m.offer("nc", 0.001, 1.0, 0.051) == []
+    assert m.offer("pd", 0.001, 2.0, 0.051) == [(0.001, 3.0, ("pd", "nc"))]
+    assert m.repeated == 1
+    assert m.counts()["pd"] == {"on_time": 1, "held": 0, "missed": 0}
+    assert m.offer("pd", 0.002, 5.0, 0.052) == ([(0.002, 6.0, ("pd", "nc"))] if policy == "primary" else [])
 
 
 def test_unknown_policy():
