@@ -81,6 +81,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import statistics
 import subprocess
 import sys
@@ -130,6 +131,7 @@ FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, o
                                                       "separate_aligned", "separate_udp",
                                                       "separate_best_effort", "separate_bag_best_effort",
                                                       "separate_timer_clock", "separate_bag_timer_clock",
+                                                      "separate_newest_only", "separate_bag_newest_only",
                                                       "separate_realtime",
                                                       "separate_gc_freeze",
                                                       "separate_realtime_gc_freeze",
@@ -576,12 +578,72 @@ def machine() -> dict:
             "python": platform.python_version()}
 
 
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"a whole number >= 1; got {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not 0.5 <= v <= 3600.0:
+        raise argparse.ArgumentTypeError(f"seconds between 0.5 and 3600; got {text!r}")
+    return v
+
+
 def _parts(text: str) -> frozenset[str]:
     parts = frozenset(p.strip() for p in text.split(",") if p.strip())
     unknown = parts - set(PARTS)
     if not parts or unknown:
         raise argparse.ArgumentTypeError(f"parts are {', '.join(PARTS)}; got {text!r}")
     return parts
+
+
+def _variant_names(text: str) -> tuple[str, ...]:
+    names = tuple(n.strip() for n in text.split(",") if n.strip())
+    unknown = [n for n in names if n not in VARIANTS]
+    if len(names) < 1 or unknown or len(set(names)) != len(names):
+        raise argparse.ArgumentTypeError(f"a comma-separated list of distinct configurations among "
+                                         f"{', '.join(VARIANTS)}; got {text!r}")
+    return names
+
+
+def side_by_side(names: tuple[str, ...], rounds: int, seconds: float,
+                 step: Callable[[float], object] = lambda s: None) -> dict[str, list[dict]]:
+    """Live configurations ``names`` interleaved: each round runs every one for ``seconds`` s."""
+    out: dict[str, list[dict]] = {n: [] for n in names}
+    for _ in range(rounds):
+        for n in names:
+            out[n].append(_live(seconds, **VARIANTS[n]))
+            step(seconds + LIVE_OVERHEAD_S)
+    return out
+
+
+def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]:
+    """One line per configuration and round: latency (us), rate, stale and late samples, overshoot."""
+    lines = [f"Side by side, {GRAPH_SCHEME}, real time, {seconds:g} s per run, rounds interleaved "
+             f"(latency us; stale and late of the samples)",
+             f"  {'configuration':<28} {'round':>5} {'lat p50':>7} {'p99':>7} {'max':>7} {'rate Hz':>8} "
+             f"{'stale':>6} {'late':>6} {'samples':>7} {'OS %':>6} {'bag lost':>8}"]
+    for name, runs in rows.items():
+        for k, g in enumerate(runs, 1):
+            bag = (g.get("bag") or {}).get("joint_states_missing")
+            over = (g.get("response") or {}).get("overshoot_pct")
+            lines.append(f"  {name:<28} {k:>5} {_pcts(g['latency_us'])} {g['rate_hz'] or float('nan'):>8.1f} "
+                         f"{_int(g['stale_samples']):>6} {_int(g['late_samples']):>6} {_int(g['samples']):>7} "
+                         f"{over if over is not None else float('nan'):>6.1f} {_int(bag):>8}")
+    return lines
+
+
+def _int(v) -> str:
+    return "-" if v is None else str(v)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -599,7 +661,24 @@ def main(argv: list[str] | None = None) -> int:
                         help="= --only stalls (about 4.5 min, --quick 1.5 min)")
     parser.add_argument("--link-only", action="store_true",
                         help="= --only link (one host against across a link, and a delay sweep; root)")
+    parser.add_argument("--side-by-side", type=_variant_names, default=None, metavar="CONF[,CONF]",
+                        help="only these live configurations, interleaved round by round (a decision's "
+                             f"measurement): {', '.join(VARIANTS)}")
+    parser.add_argument("--rounds", type=_positive_int, default=3, help="--side-by-side rounds (3)")
+    parser.add_argument("--seconds", type=_positive_float, default=20.0,
+                        help="--side-by-side seconds after the step per run (20)")
     args = parser.parse_args(argv)
+    if args.side_by_side is not None:
+        if args.only is not None or args.stalls_only or args.link_only or args.no_graph or args.quick:
+            parser.error("--side-by-side runs live configurations alone: no --only, --stalls-only, "
+                         "--link-only, --no-graph or --quick")
+        res = side_by_side(args.side_by_side, args.rounds, args.seconds)
+        if args.json:
+            json.dump(res, sys.stdout, indent=2, sort_keys=True)
+            sys.stdout.write("\n")
+        else:
+            print("\n".join(side_by_side_table(res, args.seconds)))
+        return 0
     chosen = [p for p, flag in (("stalls", args.stalls_only), ("link", args.link_only)) if flag]
     if args.only is not None and chosen:
         parser.error("--only and --stalls-only/--link-only: choose one")

@@ -98,3 +98,33 @@ def test_the_bench_parts_are_chosen_by_name_and_a_bad_choice_is_refused(capsys):
         bench.run(only=frozenset({"gpu"}))
     with pytest.raises(ValueError, match="need live"):
         bench.run(live=False, only=frozenset({"link"}))
+
+
+def test_side_by_side_interleaves_rounds_and_refuses_bad_choices(monkeypatch, capsys):
+    """Each round runs every configuration once, in the order given; names, rounds and seconds
+    are checked before anything runs."""
+    order = []
+
+    def live(seconds, **kw):
+        order.append((seconds, kw))
+        return {"latency_us": {"p50": 1.0, "p99": 2.0, "max": 3.0}, "rate_hz": 999.0, "stale_samples": 0,
+                "late_samples": 1, "samples": 10, "response": {"overshoot_pct": 12.5}, "bag": None}
+
+    monkeypatch.setattr(bench, "_live", live)
+    assert bench.main(["--side-by-side", "separate,separate_newest_only", "--rounds", "2", "--seconds", "1"]) == 0
+    assert order == [(1.0, bench.VARIANTS["separate"]), (1.0, bench.VARIANTS["separate_newest_only"])] * 2
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[:2] for ln in lines[2:]] == [["separate", "1"], ["separate", "2"],
+                                                     ["separate_newest_only", "1"], ["separate_newest_only", "2"]]
+    assert lines[2].split()[-2:] == ["12.5", "-"]
+    for bad, words in ((["--side-by-side", "separate,fast"], "distinct configurations among separate"),
+                       (["--side-by-side", "separate,separate"], "distinct configurations"),
+                       (["--side-by-side", "separate", "--rounds", "0"], "whole number"),
+                       (["--side-by-side", "separate", "--seconds", "nan"], "seconds between"),
+                       (["--side-by-side", "separate", "--quick"], "alone")):
+        with pytest.raises(SystemExit):
+            bench.main(bad)
+        assert words in capsys.readouterr().err
+    assert len(order) == 4
+    assert set(bench.NEWEST_ONLY) == {n for n, _ in bench.LOOP_READERS}
+    assert all(v == 1 for ps in bench.NEWEST_ONLY.values() for v in ps.values())
