@@ -79,7 +79,6 @@ class Mixer:
         self.max_pending = max_pending
         self._t0: float | None = None
         self._pending: dict[float, dict[str, float]] = {}
-        self._last_out: float | None = None
         self._last_ready: tuple[float, float, tuple[str, ...]] | None = None
         self.repeated = 0
 
@@ -112,8 +111,8 @@ class Mixer:
         inp = self.inputs[name]
         inp.last_seen = now
         inp.last_stamp = stamp
-        if self._last_out is not None and stamp <= self._last_out:
-            if stamp == self._last_out and name == self.primary and self._last_ready is not None:
+        if self._last_ready is not None and stamp <= self._last_ready[0]:
+            if stamp == self._last_ready[0] and name == self.primary:
                 self.repeated += 1
                 return [self._last_ready]
             self._prior[name] = volts
@@ -150,7 +149,6 @@ class Mixer:
                 continue
             used.append(n)
         self._prior |= got
-        self._last_out = stamp
         self._last_ready = (stamp, self.clamp(math.fsum(parts)), tuple(used))
         return [self._last_ready]
 
@@ -171,7 +169,6 @@ class Mixer:
                     inp.on_time += 1
             total = math.fsum(got.values())
             ready.append((st, self.clamp(total), tuple(n for n in self.inputs if n in got)))
-            self._last_out = st
             self._last_ready = ready[-1]
         return ready
 

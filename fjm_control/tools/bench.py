@@ -588,7 +588,7 @@ def _positive_int(text: str) -> int:
     return v
 
 
-def _positive_float(text: str) -> float:
+def _run_seconds(text: str) -> float:
     try:
         v = float(text)
     except ValueError:
@@ -615,14 +615,12 @@ def _variant_names(text: str) -> tuple[str, ...]:
     return names
 
 
-def side_by_side(names: tuple[str, ...], rounds: int, seconds: float,
-                 step: Callable[[float], object] = lambda s: None) -> dict[str, list[dict]]:
+def side_by_side(names: tuple[str, ...], rounds: int, seconds: float) -> dict[str, list[dict]]:
     """Live configurations ``names`` interleaved: each round runs every one for ``seconds`` s."""
     out: dict[str, list[dict]] = {n: [] for n in names}
     for _ in range(rounds):
         for n in names:
             out[n].append(_live(seconds, **VARIANTS[n]))
-            step(seconds + LIVE_OVERHEAD_S)
     return out
 
 
@@ -665,7 +663,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="only these live configurations, interleaved round by round (a decision's "
                              f"measurement): {', '.join(VARIANTS)}")
     parser.add_argument("--rounds", type=_positive_int, default=3, help="--side-by-side rounds (3)")
-    parser.add_argument("--seconds", type=_positive_float, default=20.0,
+    parser.add_argument("--seconds", type=_run_seconds, default=20.0,
                         help="--side-by-side seconds after the step per run (20)")
     args = parser.parse_args(argv)
     if args.side_by_side is not None:
@@ -673,11 +671,7 @@ def main(argv: list[str] | None = None) -> int:
             parser.error("--side-by-side runs live configurations alone: no --only, --stalls-only, "
                          "--link-only, --no-graph or --quick")
         res = side_by_side(args.side_by_side, args.rounds, args.seconds)
-        if args.json:
-            json.dump(res, sys.stdout, indent=2, sort_keys=True)
-            sys.stdout.write("\n")
-        else:
-            print("\n".join(side_by_side_table(res, args.seconds)))
+        _print(res, args.json, lambda: "\n".join(side_by_side_table(res, args.seconds)))
         return 0
     chosen = [p for p, flag in (("stalls", args.stalls_only), ("link", args.link_only)) if flag]
     if args.only is not None and chosen:
@@ -688,12 +682,16 @@ def main(argv: list[str] | None = None) -> int:
     if only is not None and args.no_graph and only - {"core"}:
         parser.error(f"{', '.join(sorted(only - {'core'}))}: live ROS graph parts, not with --no-graph")
     res = run(quick=args.quick, live=not args.no_graph, show_progress=not args.json, only=only)
-    if args.json:
+    _print(res, args.json, lambda: report(res))
+    return 0
+
+
+def _print(res: dict, as_json: bool, text: Callable[[], str]) -> None:
+    if as_json:
         json.dump(res, sys.stdout, indent=2, sort_keys=True)
         sys.stdout.write("\n")
     else:
-        print(report(res))
-    return 0
+        print(text())
 
 
 if __name__ == "__main__":
