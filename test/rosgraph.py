@@ -7,6 +7,7 @@ import contextlib
 import itertools
 import os
 import pathlib
+import shutil
 import signal
 import subprocess
 import sys
@@ -110,6 +111,25 @@ def processes(env: dict[str, str], tmp: pathlib.Path, *nodes: tuple[str, list[st
                 raise AssertionError(f"{exe} did not stop on SIGINT; log:\n{(tmp / f'{exe}.log').read_text()}")
 
 
+def save_native_stacks(pid: int) -> None:
+    """Write the native stacks of every thread of process ``pid`` (``gdb``, where installed) to
+    ``<its stdout file>.stacks.txt``: the Python stacks of ``PYTHONFAULTHANDLER`` end where a
+    hang enters the middleware."""
+    gdb = shutil.which("gdb")
+    try:
+        out = os.readlink(f"/proc/{pid}/fd/1")
+    except OSError:
+        return
+    if gdb is None or not out.startswith("/"):
+        return
+    with open(out + ".stacks.txt", "w") as f:
+        try:
+            subprocess.run([gdb, "-p", str(pid), "-batch", "-ex", "thread apply all bt"], stdout=f,
+                           stderr=subprocess.STDOUT, timeout=60)
+        except subprocess.TimeoutExpired:
+            f.write("gdb took over 60 s\n")
+
+
 def stop_processes(procs: dict[str, subprocess.Popen], grace: float = 15.0) -> dict[str, int | None]:
     """SIGINT every live process and wait ``grace`` s in all; exit codes (None: had to be
     killed, by SIGABRT first, so that ``PYTHONFAULTHANDLER`` writes its stacks to its log)."""
@@ -122,6 +142,7 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace: float = 15.0) -> d
         try:
             codes[n] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
         except subprocess.TimeoutExpired:
+            save_native_stacks(p.pid)
             p.send_signal(signal.SIGABRT)
             try:
                 p.wait(timeout=5)

@@ -370,6 +370,27 @@ def ros_env(transport: str | None = None) -> dict[str, str]:
     return env
 
 
+MIN_SAMPLES = 10
+"""The fewest recorded samples ``fjm run`` computes metrics on."""
+
+
+class ShortRun(RuntimeError):
+    """A run that recorded fewer than :data:`MIN_SAMPLES` samples; ``logdir`` holds its logs (and
+    its bag, if asked for one), ``plant`` the plant's statistics (None without them). In real time
+    the plant's stamps follow the wall clock, so a plant whose loop stops (a machine too loaded)
+    reaches the end of the run with the samples of that stop never taken."""
+
+    def __init__(self, samples: int, logdir: pathlib.Path, plant: dict | None) -> None:
+        self.samples, self.logdir, self.plant = samples, logdir, plant
+        skipped = (plant or {}).get("skipped_periods", 0)
+        gaps = [g[1] for g in (plant or {}).get("tick_gaps", [])]
+        why = ""
+        if skipped and gaps:
+            why = (f": the plant's loop stopped for up to {max(gaps):.2f} s ({skipped} periods without a "
+                   "sample), a machine too loaded for this rate (try --lockstep or a lower --rate)")
+        super().__init__(f"recorded only {samples} samples{why}; logs in {logdir}")
+
+
 def run(spec: RunSpec, log=print, progress=None) -> dict:
     """Run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log`` takes
     the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so far."""
@@ -462,11 +483,11 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
         raise RuntimeError(f"nodes exited with errors {crashed}:\n" +
                            "\n".join(f"--- {n}\n{t}" for n, t in tails.items()))
     stamps, data = rec.arrays()
-    if len(stamps) < 10:
-        raise RuntimeError(f"recorded only {len(stamps)} samples; logs in {logdir}")
-    start, end = response_window(rec.schedule, stamps, duration)
     stats_path = logdir / "plant_stats.json"
     plant_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
+    if len(stamps) < MIN_SAMPLES:
+        raise ShortRun(len(stamps), logdir, plant_stats)
+    start, end = response_window(rec.schedule, stamps, duration)
     if lockstep:
         faults = lockstep_faults(stamps, n_expected, int(round(1e9 / rate)), plant_stats)
         if faults:

@@ -108,3 +108,17 @@ def test_a_parameter_file_that_is_not_yaml_is_refused_by_name(tmp_path):
     bad.write_text("plant_sim: [unclosed\n")
     with pytest.raises(ValueError, match=f"parameter file {bad} is not valid YAML"):
         RunSpec("pd_flc", 1.0, extra_params=(bad,))
+
+
+def test_a_short_run_names_the_stop_of_the_plant_loop(tmp_path):
+    from fjm_control.tools.run import ShortRun
+
+    stats = {"skipped_periods": 1761, "tick_gaps": [[19186.15, 3.2201], [19186.34, 0.1411]]}
+    err = ShortRun(9, tmp_path, stats)
+    assert isinstance(err, RuntimeError) and err.plant is stats and err.samples == 9
+    assert str(err) == (f"recorded only 9 samples: the plant's loop stopped for up to 3.22 s (1761 periods "
+                        f"without a sample), a machine too loaded for this rate (try --lockstep or a lower "
+                        f"--rate); logs in {tmp_path}")
+    assert str(ShortRun(3, tmp_path, None)) == f"recorded only 3 samples; logs in {tmp_path}"
+    assert str(ShortRun(3, tmp_path, {"skipped_periods": 0, "tick_gaps": []})) == (
+        f"recorded only 3 samples; logs in {tmp_path}")
