@@ -13,10 +13,21 @@ import subprocess
 import sys
 import time
 
-from fjm_control.tools.run import PROFILE, config_file
+from fjm_control.tools.run import UDP_PROFILE, config_file
 
-os.environ.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(config_file(PROFILE, ".xml")))
-"""Every process and in-test node gets fjm's Fast DDS profile, as under ``fjm run``."""
+TEST_DISCOVERY = "SYSTEM_DEFAULT"
+"""``ROS_AUTOMATIC_DISCOVERY_RANGE`` of the tests' processes: with :data:`UDP_PROFILE` (below)
+they discover each other by unicast on loopback (under ``LOCALHOST`` rmw_fastrtps would add its
+shared memory)."""
+os.environ["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(UDP_PROFILE, ".xml"))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = TEST_DISCOVERY
+"""Every process and in-test node of the suite talks UDP on loopback alone (``fjm run
+--transport udp``), with fjm's discovery and heartbeat timing. Fast DDS's shared memory, the
+default of ``fjm run``, checks that a port's listener is alive by waiting for it from the sending
+thread (up to 1 s, after up to 2 s on the port's lock: SharedMemGlobal.hpp, Fast DDS 3.2) and
+leaves a port that failed the check in /dev/shm. Both fit what two loaded cores showed over it: a
+500 Hz plant stopped for 3.2 s at its start, and port segments left after a clean exit. The tests
+of shared memory itself name it (``--transport shm``)."""
 BIN = pathlib.Path(sys.executable).parent
 BROKEN = pathlib.Path(__file__).parent / "broken_drivers"
 """Drivers with one fault each (``FAILS``: the clauses ``fjm check-driver`` must fail), importable."""
@@ -74,7 +85,7 @@ def _release() -> None:
 
 def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:
     env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE=TEST_DISCOVERY,
                ROS_LOG_DIR=str(tmp / "roslog"), PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
     return env
 

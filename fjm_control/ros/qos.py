@@ -14,8 +14,18 @@ LOOP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
 )
-"""Samples and commands as read: reliable so a lock-step run loses nothing; a short reader
-history so a slow controller is not fed a backlog of stale samples."""
+"""Samples and commands, reliable so a lock-step run loses nothing, 10 deep: the profile of the
+tools' and tests' own readers and writers of the loop (the nodes' loop readers are
+:data:`LOOP_READER_QOS`)."""
+
+LOOP_READER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+)
+"""The nodes' loop readers: reliable like :data:`LOOP_QOS`, one sample deep. A controller that
+fell behind takes the newest sample, not a backlog of stale ones (10 deep, a loaded PD-FLC-FLC
+loop answered most samples after the next had come: docs/performance.md). Lock-step loses
+nothing: the plant sends the next sample only once the last is answered."""
 
 
 def _loop_overrides_valid(qos: QoSProfile) -> SetParametersResult:
@@ -32,10 +42,10 @@ the gap), where a reliable reader holds every later sample until the repair arri
 
 
 def loop_reader(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None]) -> Any:
-    """A loop reader of ``topic`` on ``node``: :data:`LOOP_QOS`, overridable by
+    """A loop reader of ``topic`` on ``node``: :data:`LOOP_READER_QOS`, overridable by
     :data:`LOOP_OVERRIDES` (applied to a copy: rclpy writes them into the profile it is given);
     ValueError naming the parameter for an override rclpy cannot use."""
-    qos = copy.copy(LOOP_QOS)
+    qos = copy.copy(LOOP_READER_QOS)
     try:
         return node.create_subscription(msg_type, topic, callback, qos, qos_overriding_options=LOOP_OVERRIDES)
     except (InvalidParameterTypeException, InvalidQosOverridesError, RuntimeError) as exc:
@@ -50,7 +60,7 @@ PUBLISH_QOS = QoSProfile(
 """Samples and commands as published: compatible with :data:`LOOP_QOS`, with one second of
 writer history at 1 kHz. A reliable keep-last writer drops samples a reader has not yet
 acknowledged once its history is full, so a recorder stalled for 10 ms (depth 10) would lose
-samples; with this depth it may stall for a second. Controllers still read only their last 10."""
+samples; with this depth it may stall for a second. Controllers still read only the newest."""
 
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,

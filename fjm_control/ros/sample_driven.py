@@ -39,6 +39,7 @@ class SampleDriven(Node):
         self.bad = BadInputCounter(self)
         self.nominal_dt = nominal_dt
         self.answered = 0
+        self.received = 0
         self.schedule_reach = 0.0
         self.pub = self.create_publisher(JointState, out_topic, PUBLISH_QOS)
         self._last_ns: int | None = None
@@ -82,6 +83,7 @@ class SampleDriven(Node):
         except BadMessage as exc:
             self.bad(str(exc))
             return
+        self.received += 1
         if self.trace.on:
             self.trace.mark_at(self._marks[0], ns, t_in)
         last = self._waiting[-1][0] if self._waiting else self._last_ns
@@ -130,6 +132,7 @@ class SampleDriven(Node):
             self.answered += 1
 
     def on_exit(self) -> None:
-        self.get_logger().info(f"{self.get_name()} stopping: {self.answered} samples answered, "
-                               f"bad input totals {self.bad.report()}")
+        waiting = f", {len(self._waiting)} waiting for an input" if self._waiting else ""
+        self.get_logger().info(f"{self.get_name()} stopping: {self.answered} samples answered of "
+                               f"{self.received} readable{waiting}, bad input totals {self.bad.report()}")
         self.trace.save()

@@ -131,7 +131,7 @@ FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, o
                                                       "separate_aligned", "separate_udp",
                                                       "separate_best_effort", "separate_bag_best_effort",
                                                       "separate_timer_clock", "separate_bag_timer_clock",
-                                                      "separate_newest_only", "separate_bag_newest_only",
+                                                      "separate_ten_deep", "separate_bag_ten_deep",
                                                       "separate_realtime",
                                                       "separate_gc_freeze",
                                                       "separate_realtime_gc_freeze",
@@ -157,8 +157,9 @@ def _reader_qos(key: str, value) -> dict[str, dict]:
 
 BEST_EFFORT = _reader_qos("reliability", "best_effort")
 """The loop's readers best-effort (:data:`fjm_control.ros.qos.LOOP_OVERRIDES`), the writers reliable."""
-NEWEST_ONLY = _reader_qos("depth", 1)
-"""The loop's readers one sample deep: a reader that fell behind takes the newest sample, not its backlog."""
+TEN_DEEP = _reader_qos("depth", 10)
+"""The loop's readers ten samples deep, as they were before they kept the newest only
+(``LOOP_READER_QOS``): a reader that fell behind takes the oldest of its backlog."""
 VARIANTS: dict[str, dict] = {
     "separate": {},
     "separate_bag": {"bag": True},
@@ -173,8 +174,8 @@ VARIANTS: dict[str, dict] = {
     "separate_udp": {"transport": "udp"},
     "separate_best_effort": {"params": BEST_EFFORT},
     "separate_bag_best_effort": {"bag": True, "params": BEST_EFFORT},
-    "separate_newest_only": {"params": NEWEST_ONLY},
-    "separate_bag_newest_only": {"bag": True, "params": NEWEST_ONLY},
+    "separate_ten_deep": {"params": TEN_DEEP},
+    "separate_bag_ten_deep": {"bag": True, "params": TEN_DEEP},
     "composed": {"composed": True},
     "composed_realtime": {"composed": True, "realtime": True},
     "composed_bag": {"composed": True, "bag": True},

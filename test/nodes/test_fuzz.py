@@ -44,7 +44,16 @@ def private_domain() -> int:
 MESSAGES = 2_000
 """Malformed messages per subscribing node, at least."""
 BURST = 8
-"""Malformed messages between two good ones: with the good one, fewer than a reader's history (10)."""
+"""Malformed messages between two good ones: with the good one, fewer than :data:`READER_DEPTH`."""
+READER_DEPTH = 64
+"""The fuzzed nodes' loop readers keep this many messages (rclpy's QoS override parameter): a
+burst arrives whole, so each node counts every defect sent. By default a loop reader keeps the
+newest message only (``LOOP_READER_QOS``), which a burst would overwrite."""
+
+
+def deep_readers(*topics: str) -> list[str]:
+    """The ROS arguments that make a node's loop readers of ``topics`` :data:`READER_DEPTH` deep."""
+    return [a for t in topics for a in ("-p", f"qos_overrides.{t}.subscription.depth:={READER_DEPTH}")]
 ANSWER_TIMEOUT = 20.0
 """s to wait for the answer to a good message (generous: the machine is shared)."""
 
@@ -410,12 +419,12 @@ def test_sample_readers_survive_malformed_samples(graph, tmp_path):
     listen("pd_flc_is", "/fjm/cmd/pd_flc_is", "effort")
     listen("zvdd_shaper", REFERENCE_SHAPED, "position")
     listen("nc_flc", "/fjm/cmd/nc_flc", "effort")
-    procs.start("pd_flc", "pd_flc")
+    procs.start("pd_flc", "pd_flc", *deep_readers(JOINT_STATES))
     procs.start("pd_flc_is", "pd_flc", "-r", "__node:=pd_flc_is", "-r", "/fjm/cmd/pd_flc:=/fjm/cmd/pd_flc_is",
                 "-r", "/fjm/reference_shaped:=/fjm/fuzz_shaped", "-p", "use_shaped_reference:=true",
-                "-p", "wait_for_shaped:=true")
-    procs.start("zvdd_shaper", "zvdd_shaper")
-    procs.start("nc_flc", "nc_flc")
+                "-p", "wait_for_shaped:=true", *deep_readers(JOINT_STATES, "/fjm/fuzz_shaped"))
+    procs.start("zvdd_shaper", "zvdd_shaper", *deep_readers(JOINT_STATES))
+    procs.start("nc_flc", "nc_flc", *deep_readers(JOINT_STATES))
 
     good: dict[int, tuple] = {}
     shaped_good: dict[int, float] = {}
@@ -545,7 +554,8 @@ def test_mixer_survives_malformed_commands(graph, tmp_path):
         out.append((stamp_ns(msg.header.stamp), msg.effort[0]))
 
     sub = node.create_subscription(JointState, VOLTAGE_CMD, on_out, deep_qos())
-    procs.start("mixer", "mixer", "-p", "inputs:=[fa, fb]", "-p", f"voltage_limit:={limit}")
+    procs.start("mixer", "mixer", "-p", "inputs:=[fa, fb]", "-p", f"voltage_limit:={limit}",
+                *deep_readers(CMD_PREFIX + "fa", CMD_PREFIX + "fb"))
     assert probe.spin_until(lambda: all(p.get_subscription_count() for p in pubs.values())
                             and sub.get_publisher_count(), 30.0)
     good: dict[int, tuple[float, float]] = {}
@@ -654,7 +664,7 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
     stats = tmp_path / "plant_stats.json"
     procs.start("plant_sim", "plant_sim", "-p", f"voltage_limit:={limit}", "-p", "wait_for_subscribers:=1",
                 "-p", "hub_limit_deg:=0.0", "-p", f"stats_file:={stats}", "-p", "command_timeout:=0.5",
-                "-p", "max_command_age:=0.0")
+                "-p", "max_command_age:=0.0", *deep_readers(VOLTAGE_CMD))
     applied = {0.0}
     state = {"last": None, "n_bad": 0, "sign": 1.0, "from": 0}
     sent = collections.Counter()

@@ -101,8 +101,9 @@ def assert_mixer_sums_its_inputs(b, inputs):
     clamped to the mixer's limit.
     The recorder may match a topic after its first messages (discovery), and a writer's last
     messages can die with its process before the recorder has them (the mixer had them, the
-    recorder had not: seen at the end of fresh-clone runs): outputs before the first or after
-    the last recorded primary answer are not judged."""
+    recorder had not: seen at the end of fresh-clone runs, for the primary and for nc_flc):
+    outputs before the first or after the last recorded primary answer are not judged, nor those
+    after the last recorded answer of another input (it may hold one the bag lacks)."""
     primary = dict(zip(b.commands[inputs[0]].stamp_ns.tolist(), b.commands[inputs[0]].values.tolist()))
     others = [dict(zip(b.commands[n].stamp_ns.tolist(), b.commands[n].values.tolist())) for n in inputs[1:]]
     out = dict(zip(b.voltage_cmd.stamp_ns.tolist(), b.voltage_cmd.values.tolist()))
@@ -110,8 +111,9 @@ def assert_mixer_sums_its_inputs(b, inputs):
     unjudged = set(out) - set(primary)
     assert all(s < min(primary) or s > max(primary) for s in unjudged), (
         "an output whose primary answer the bag lacks", sorted(unjudged)[:5], min(primary), max(primary))
+    end = min((max(o) for o in others if o), default=max(out))
     for s, v in out.items():
-        if s in unjudged:
+        if s in unjudged or s > end:
             continue
         seen = [0.0] + [x for o in others for t, x in o.items() if t <= s]
         sums = [max(-MIXER_LIMIT, min(MIXER_LIMIT, primary[s] + x)) for x in seen]

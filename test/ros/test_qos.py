@@ -9,7 +9,7 @@ from rclpy.qos import ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from fjm_control.core.topics import JOINT_STATES
-from fjm_control.ros.qos import LOOP_QOS, loop_reader
+from fjm_control.ros.qos import LOOP_QOS, LOOP_READER_QOS, loop_reader
 
 PREFIX = f"qos_overrides.{JOINT_STATES}.subscription."
 
@@ -30,11 +30,12 @@ def make_node():
         rclpy.try_shutdown(context=ctx)
 
 
-def test_without_overrides_a_loop_reader_is_loop_qos(make_node):
+def test_without_overrides_a_loop_reader_is_reliable_and_keeps_the_newest_sample_only(make_node):
     sub = loop_reader(make_node(), JointState, JOINT_STATES, lambda msg: None)
-    assert sub.qos_profile.reliability == LOOP_QOS.reliability == ReliabilityPolicy.RELIABLE
-    assert sub.qos_profile.depth == LOOP_QOS.depth
-    assert LOOP_QOS.reliability == ReliabilityPolicy.RELIABLE, "the override must not change LOOP_QOS"
+    assert sub.qos_profile.reliability == LOOP_READER_QOS.reliability == LOOP_QOS.reliability
+    assert sub.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    assert sub.qos_profile.durability == LOOP_QOS.durability and sub.qos_profile.history == LOOP_QOS.history
+    assert sub.qos_profile.depth == LOOP_READER_QOS.depth == 1
 
 
 def test_a_parameter_file_makes_it_best_effort_and_sets_its_depth(make_node):
@@ -42,7 +43,8 @@ def test_a_parameter_file_makes_it_best_effort_and_sets_its_depth(make_node):
     sub = loop_reader(node, JointState, JOINT_STATES, lambda msg: None)
     assert (sub.qos_profile.reliability, sub.qos_profile.depth) == (ReliabilityPolicy.BEST_EFFORT, 3)
     assert node.get_parameter(PREFIX + "reliability").value == "best_effort"
-    assert LOOP_QOS.reliability == ReliabilityPolicy.RELIABLE and LOOP_QOS.depth == 10
+    assert LOOP_READER_QOS.reliability == ReliabilityPolicy.RELIABLE and LOOP_READER_QOS.depth == 1, (
+        "the override must not change LOOP_READER_QOS")
 
 
 @pytest.mark.filterwarnings("ignore:A zero depth with KEEP_LAST")

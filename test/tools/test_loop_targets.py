@@ -111,11 +111,11 @@ def test_side_by_side_interleaves_rounds_and_refuses_bad_choices(monkeypatch, ca
                 "late_samples": 1, "samples": 10, "response": {"overshoot_pct": 12.5}, "bag": None}
 
     monkeypatch.setattr(bench, "_live", live)
-    assert bench.main(["--side-by-side", "separate,separate_newest_only", "--rounds", "2", "--seconds", "1"]) == 0
-    assert order == [(1.0, bench.VARIANTS["separate"]), (1.0, bench.VARIANTS["separate_newest_only"])] * 2
+    assert bench.main(["--side-by-side", "separate,separate_ten_deep", "--rounds", "2", "--seconds", "1"]) == 0
+    assert order == [(1.0, bench.VARIANTS["separate"]), (1.0, bench.VARIANTS["separate_ten_deep"])] * 2
     lines = capsys.readouterr().out.splitlines()
     assert [ln.split()[:2] for ln in lines[2:]] == [["separate", "1"], ["separate", "2"],
-                                                     ["separate_newest_only", "1"], ["separate_newest_only", "2"]]
+                                                     ["separate_ten_deep", "1"], ["separate_ten_deep", "2"]]
     assert lines[2].split()[-2:] == ["12.5", "-"]
     for bad, words in ((["--side-by-side", "separate,fast"], "distinct configurations among separate"),
                        (["--side-by-side", "separate,separate"], "distinct configurations"),
@@ -126,5 +126,5 @@ def test_side_by_side_interleaves_rounds_and_refuses_bad_choices(monkeypatch, ca
             bench.main(bad)
         assert words in capsys.readouterr().err
     assert len(order) == 4
-    assert set(bench.NEWEST_ONLY) == {n for n, _ in bench.LOOP_READERS}
-    assert all(v == 1 for ps in bench.NEWEST_ONLY.values() for v in ps.values())
+    assert set(bench.TEN_DEEP) == {n for n, _ in bench.LOOP_READERS}
+    assert all(v == 10 for ps in bench.TEN_DEEP.values() for v in ps.values())
