@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import os
 import pathlib
 import struct
 import time
@@ -49,6 +50,10 @@ class RecorderConfig:
     control_duration: float = spec(0.0, 0.0, 1e7, unit="s", read_only=True,
                                    doc="seconds of control after the first step, stored in the bag "
                                        "for fjm report's step window (fjm run sets it); 0 = not known")
+    niceness: int = spec(10, 0, 19, read_only=True,
+                         doc="the recorder's process runs this much nicer than it was started "
+                             "(os.nice): it yields the CPU to the loop's nodes, its deep reader "
+                             "history taking the delay; not applied when composed with other nodes")
 
     def __post_init__(self) -> None:
         check(self)
@@ -168,8 +173,16 @@ class RecorderNode(Node):
         self.get_logger().info(f"recorder: closed {self.path}; messages {self.writer.counts}")
 
 
+def own_process() -> RecorderNode:
+    """A recorder with its process to itself (``recorder``'s entry point), niced by ``niceness``."""
+    node = RecorderNode()
+    if node.config.niceness > 0:
+        os.nice(node.config.niceness)
+    return node
+
+
 def main(argv: list[str] | None = None) -> int:
-    return run_node(RecorderNode, argv)
+    return run_node(own_process, argv)
 
 
 if __name__ == "__main__":

@@ -117,7 +117,8 @@ class RunSpec:
     collector (``fjm_control/ros/realtime.py``); ``pin`` (with ``realtime``) puts the plant alone on
     the last CPU and every other node on the rest; ``plant="external"`` starts no plant: the
     controllers run against whatever already publishes the joint states (``fjm_driver`` on a rig, a
-    third-party driver); ``transport``: see :data:`TRANSPORTS`."""
+    third-party driver); ``transport``: see :data:`TRANSPORTS`; ``recorder_niceness`` sets the
+    recorder's ``niceness`` (0-19; None keeps its default)."""
 
     scheme: str
     duration: float
@@ -135,6 +136,7 @@ class RunSpec:
     plant: str = "plant_sim"
     pin: bool = False
     transport: str | None = None
+    recorder_niceness: int | None = None
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -160,6 +162,9 @@ class RunSpec:
             raise ValueError(f"storage must be mcap or sqlite3, got {self.storage!r}")
         if self.transport is not None and self.transport not in TRANSPORTS:
             raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, got {self.transport!r}")
+        if self.recorder_niceness is not None and not (type(self.recorder_niceness) is int
+                                                       and 0 <= self.recorder_niceness <= 19):
+            raise ValueError(f"recorder niceness must be an integer in [0, 19], got {self.recorder_niceness!r}")
         if self.rate_hz is not None and not (1.0 <= self.rate_hz <= 20000.0):
             raise ValueError(f"rate must be in [1, 20000] Hz, got {self.rate_hz!r}")
 
@@ -218,6 +223,8 @@ def node_sets(node: str, spec: RunSpec, logdir: pathlib.Path) -> dict[str, str]:
     sets: dict[str, str] = {}
     if node == "recorder":
         sets |= {"output": str(spec.bag), "storage": spec.storage, "control_duration": repr(float(spec.duration))}
+        if spec.recorder_niceness is not None:
+            sets["niceness"] = str(spec.recorder_niceness)
     if spec.rate_hz is not None and node in ("plant_sim", *SAMPLE_READERS):
         sets["rate_hz"] = repr(float(spec.rate_hz))
     if node == "plant_sim":

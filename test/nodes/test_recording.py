@@ -135,6 +135,26 @@ def test_recorder_refuses_bad_parameters_and_an_existing_bag(tmp_path):
     assert list((tmp_path / "old").iterdir()) == []
 
 
+@pytest.mark.parametrize("args, nicer", [([], 10), (["-p", "niceness:=0"], 0), (["-p", "niceness:=3"], 3)])
+def test_the_recorder_process_runs_nicer_than_it_was_started(args, nicer, tmp_path):
+    """``niceness`` (default 10) is added to the niceness the recorder started with, once it is
+    ready; a value out of 0-19 is refused (the range test of every parameter)."""
+    import os
+
+    env = env_for(new_domain(), tmp_path)
+    log = tmp_path / "recorder.log"
+    proc = subprocess.Popen([str(BIN / "recorder"), "--ros-args", "-p", f"output:={tmp_path / 'bag'}", *args],
+                            env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while "ready" not in log.read_text() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert "ready" in log.read_text(), log.read_text()
+        assert os.getpriority(os.PRIO_PROCESS, proc.pid) == min(19, os.getpriority(os.PRIO_PROCESS, 0) + nicer)
+    finally:
+        _stop(proc, log)
+
+
 LOCKSTEP_S = 3.0
 """s of the recorded lock-step run: the step settles and the residual's modes are resolved."""
 

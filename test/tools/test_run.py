@@ -24,6 +24,8 @@ def test_the_spec_resolves_the_schemes_parameter_file():
     ({"storage": "zip"}, "storage must be mcap or sqlite3, got 'zip'"),
     ({"transport": "tcp"}, "transport must be one of udp, shm, got 'tcp'"),
     ({"rate_hz": 0.5}, r"rate must be in \[1, 20000\] Hz, got 0.5"),
+    ({"recorder_niceness": 20}, r"recorder niceness must be an integer in \[0, 19\], got 20"),
+    ({"recorder_niceness": 1.5}, r"recorder niceness must be an integer in \[0, 19\], got 1.5"),
 ])
 def test_the_spec_refuses_what_run_cannot_do(kw, message):
     with pytest.raises(ValueError, match=message):
@@ -63,6 +65,9 @@ def test_the_recorder_reads_no_extra_parameter_files_and_composed_plants_wait_fo
     assert str(extra) not in node_args("recorder", spec, tmp_path)
     assert "wait_for_subscribers:=4" in node_args("plant_sim", spec, tmp_path)
     assert "plant_sim:wait_for_subscribers:=3" in composed_args(spec, tmp_path)
+    assert not any(a.startswith("niceness") for a in node_args("recorder", spec, tmp_path))
+    niced = RunSpec("pd_flc", 1.0, bag=tmp_path / "bag", recorder_niceness=0)
+    assert "niceness:=0" in node_args("recorder", niced, tmp_path)
 
 
 def test_a_lockstep_run_waits_for_late_commands_instead_of_applying_0v(tmp_path):
