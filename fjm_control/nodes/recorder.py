@@ -50,10 +50,11 @@ class RecorderConfig:
     control_duration: float = spec(0.0, 0.0, 1e7, unit="s", read_only=True,
                                    doc="seconds of control after the first step, stored in the bag "
                                        "for fjm report's step window (fjm run sets it); 0 = not known")
-    niceness: int = spec(10, 0, 19, read_only=True,
+    niceness: int = spec(0, 0, 19, read_only=True,
                          doc="the recorder's process runs this much nicer than it was started "
                              "(os.nice): it yields the CPU to the loop's nodes, its deep reader "
-                             "history taking the delay; not applied when composed with other nodes")
+                             "history taking the delay (a starved recorder loses what is more than "
+                             "1 s behind); not applied when composed with other nodes")
 
     def __post_init__(self) -> None:
         check(self)

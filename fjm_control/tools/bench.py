@@ -127,8 +127,8 @@ class Settings:
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
-                graph_s=60.0, scale_s=10.0, variants=("separate", "separate_bag", "separate_bag_not_niced",
-                                                      "separate_bag_busy",
+                graph_s=60.0, scale_s=10.0, variants=("separate", "separate_bag", "separate_bag_niced",
+                                                      "separate_bag_busy", "separate_bag_busy_niced",
                                                       "separate_aligned", "separate_udp",
                                                       "separate_best_effort", "separate_bag_best_effort",
                                                       "separate_timer_clock", "separate_bag_timer_clock",
@@ -165,7 +165,8 @@ VARIANTS: dict[str, dict] = {
     "separate": {},
     "separate_bag": {"bag": True},
     "separate_bag_busy": {"bag": True, "busy": 2},
-    "separate_bag_not_niced": {"bag": True, "recorder_niceness": 0},
+    "separate_bag_niced": {"bag": True, "recorder_niceness": 10},
+    "separate_bag_busy_niced": {"bag": True, "busy": 2, "recorder_niceness": 10},
     "separate_timer_clock": {"params": {"plant_sim": {"sample_clock": "timer"}}},
     "separate_bag_timer_clock": {"bag": True, "params": {"plant_sim": {"sample_clock": "timer"}}},
     "separate_aligned": {"params": {"mixer": {"policy": "aligned"}}},

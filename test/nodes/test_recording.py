@@ -135,9 +135,9 @@ def test_recorder_refuses_bad_parameters_and_an_existing_bag(tmp_path):
     assert list((tmp_path / "old").iterdir()) == []
 
 
-@pytest.mark.parametrize("args, nicer", [([], 10), (["-p", "niceness:=0"], 0), (["-p", "niceness:=3"], 3)])
+@pytest.mark.parametrize("args, nicer", [([], 0), (["-p", "niceness:=10"], 10)])
 def test_the_recorder_process_runs_nicer_than_it_was_started(args, nicer, tmp_path):
-    """``niceness`` (default 10) is added to the niceness the recorder started with, once it is
+    """``niceness`` (default 0) is added to the niceness the recorder started with, once it is
     ready; a value out of 0-19 is refused (the range test of every parameter)."""
     import os
 

@@ -66,8 +66,8 @@ def test_the_recorder_reads_no_extra_parameter_files_and_composed_plants_wait_fo
     assert "wait_for_subscribers:=4" in node_args("plant_sim", spec, tmp_path)
     assert "plant_sim:wait_for_subscribers:=3" in composed_args(spec, tmp_path)
     assert not any(a.startswith("niceness") for a in node_args("recorder", spec, tmp_path))
-    niced = RunSpec("pd_flc", 1.0, bag=tmp_path / "bag", recorder_niceness=0)
-    assert "niceness:=0" in node_args("recorder", niced, tmp_path)
+    niced = RunSpec("pd_flc", 1.0, bag=tmp_path / "bag", recorder_niceness=10)
+    assert "niceness:=10" in node_args("recorder", niced, tmp_path)
 
 
 def test_a_lockstep_run_waits_for_late_commands_instead_of_applying_0v(tmp_path):
