@@ -70,6 +70,9 @@ class PDFLCNode(SampleDriven):
         bound = abs(c.k3) * self.universe
         return min(bound, c.output_limit) if c.output_limit > 0.0 else bound
 
+    def waiting_for(self) -> str:
+        return f"the shaped reference on {REFERENCE_SHAPED}" if self.shaped_mode else super().waiting_for()
+
     def on_shaped(self, msg: JointState) -> None:
         try:
             value = read_reference(msg)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -15,6 +17,13 @@ from fjm_control.core.topics import JOINT_STATES, REFERENCE
 from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter
 from fjm_control.ros.qos import LATCHED_QOS, PUBLISH_QOS, loop_reader
+
+
+def take_waiting(sub: Any) -> Any:
+    """The next message held in ``sub``'s reader, taken past the executor (None if it holds none)."""
+    with sub.handle:
+        got = sub.handle.take_message(sub.msg_type, sub.raw)
+    return got[0] if got is not None else None
 
 
 class SampleDriven(Node):
@@ -33,6 +42,8 @@ class SampleDriven(Node):
 
     output_field = "effort"
     max_waiting = 16
+    stuck_check_s = 1.0
+    """s between two looks at the waiting samples (:meth:`check_stuck`)."""
 
     def __init__(self, name: str, out_topic: str, nominal_dt: float = 1e-3) -> None:
         super().__init__(name)
@@ -48,6 +59,9 @@ class SampleDriven(Node):
         self.trace = HopTrace(name)
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         loop_reader(self, JointState, JOINT_STATES, self.on_sample)
+        self._schedule_sub = None
+        self._stuck_seen: tuple[int, int] | None = None
+        self.create_timer(self.stuck_check_s, self.check_stuck, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float | None:
         raise NotImplementedError
@@ -62,7 +76,33 @@ class SampleDriven(Node):
     def subscribe_schedule(self) -> None:
         """Follow the latched step schedule on ``/fjm/reference`` into ``self.schedule``."""
         self.schedule: StepSchedule | None = None
-        self.create_subscription(Float64MultiArray, REFERENCE, self.on_schedule, LATCHED_QOS)
+        self._schedule_sub = self.create_subscription(Float64MultiArray, REFERENCE, self.on_schedule, LATCHED_QOS)
+
+    def waiting_for(self) -> str:
+        """What the waiting samples lack, for the log."""
+        if self._schedule_sub is not None and self.schedule is None:
+            return f"the reference schedule on {REFERENCE}"
+        return "an input"
+
+    def check_stuck(self) -> None:
+        """Every :attr:`stuck_check_s`: samples waiting at two looks in a row with no answer
+        between are stuck on an input. A schedule its reader holds unannounced (the executor was
+        never told of it) is taken by hand and logged; otherwise a throttled warning names what
+        is missing."""
+        seen = (self.answered, len(self._waiting)) if self._waiting else None
+        stuck = seen is not None and self._stuck_seen is not None and self._stuck_seen[0] == self.answered
+        self._stuck_seen = seen
+        if not stuck:
+            return
+        if self._schedule_sub is not None and self.schedule is None:
+            msg = take_waiting(self._schedule_sub)
+            if msg is not None:
+                self.get_logger().warning(f"the reference schedule was in its reader unannounced; taken "
+                                          f"by hand with {len(self._waiting)} samples waiting for it")
+                self.on_schedule(msg)
+                return
+        self.get_logger().warning(f"{len(self._waiting)} samples wait for {self.waiting_for()}; none answered "
+                                  f"for {self.stuck_check_s:g} s", throttle_duration_sec=5.0)
 
     def on_schedule(self, msg: Float64MultiArray) -> None:
         try:

@@ -360,11 +360,13 @@ def busy_loops(n: int) -> Iterator[None]:
 def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = False, busy: int = 0,
           **kw) -> dict:
     """One ``fjm run`` of the bench's scheme: ``params`` per node over the scheme's file, ``bag``
-    records, ``busy`` busy loops beside, the rest :class:`~fjm_control.tools.run.RunSpec` fields."""
+    records, ``busy`` busy loops beside, the rest :class:`~fjm_control.tools.run.RunSpec` fields.
+    A run too short for metrics (``ShortRun``) gives the plant's figures, no response, and its
+    reason under ``short``."""
     import pathlib
     import tempfile
 
-    from fjm_control.tools.run import RunSpec, run as run_graph
+    from fjm_control.tools.run import RunSpec, ShortRun, run as run_graph
 
     with tempfile.TemporaryDirectory(prefix="fjm_bench_") as tmp:
         if params:
@@ -375,7 +377,11 @@ def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = Fa
         if bag:
             kw["bag"] = pathlib.Path(tmp) / "bag"
         with busy_loops(busy):
-            return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
+            try:
+                return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
+            except ShortRun as short:
+                return graph_figures({"run": {"plant": short.plant or {}}, "schemes": {GRAPH_SCHEME: {}}}) | {
+                    "short": str(short)}
 
 
 def bench_graph(cfg: Settings, step: Callable[[float], object] = lambda s: None) -> dict:
@@ -641,6 +647,8 @@ def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]
             lines.append(f"  {name:<28} {k:>5} {_pcts(g['latency_us'])} {g['rate_hz'] or float('nan'):>8.1f} "
                          f"{_int(g['stale_samples']):>6} {_int(g['late_samples']):>6} {_int(g['samples']):>7} "
                          f"{over if over is not None else float('nan'):>6.1f} {_int(bag):>8}")
+            if g.get("short"):
+                lines.append(f"  {'':<28} {'':>5} {g['short']}")
     return lines
 
 

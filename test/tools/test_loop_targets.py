@@ -128,3 +128,20 @@ def test_side_by_side_interleaves_rounds_and_refuses_bad_choices(monkeypatch, ca
     assert len(order) == 4
     assert set(bench.TEN_DEEP) == {n for n, _ in bench.LOOP_READERS}
     assert all(v == 10 for ps in bench.TEN_DEEP.values() for v in ps.values())
+
+
+def test_a_live_run_cut_short_is_reported_not_raised(monkeypatch, tmp_path):
+    """A ``ShortRun`` (the plant's loop never got going) leaves the bench running: the plant's
+    figures, no response, and the reason printed under the run's line."""
+    from fjm_control.tools import run as fjm_run
+
+    plant = {"rate_hz": None, "samples": 0, "stale_in_control": 0, "late": 0, "skipped_periods": 0}
+
+    def short(spec, log=print, progress=None):
+        raise fjm_run.ShortRun(0, tmp_path, plant)
+
+    monkeypatch.setattr(fjm_run, "run", short)
+    g = bench._live(1.0, bag=True)
+    assert g["samples"] == 0 and g["response"] == {} and g["short"] == f"recorded only 0 samples; logs in {tmp_path}"
+    lines = bench.side_by_side_table({"separate_bag": [g]}, 1.0)
+    assert lines[-1].split() == ["recorded", "only", "0", "samples;", "logs", "in", str(tmp_path)]
