@@ -60,7 +60,8 @@ class SampleDriven(Node):
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         loop_reader(self, JointState, JOINT_STATES, self.on_sample)
         self._schedule_sub = None
-        self._stuck_seen: tuple[int, int] | None = None
+        self._stuck_seen: int | None = None
+        """``answered`` at the last look that found samples waiting (None: none were)."""
         self.create_timer(self.stuck_check_s, self.check_stuck, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def compute(self, stamp: int, state: tuple[float, float, float, float], dt: float) -> float | None:
@@ -78,23 +79,24 @@ class SampleDriven(Node):
         self.schedule: StepSchedule | None = None
         self._schedule_sub = self.create_subscription(Float64MultiArray, REFERENCE, self.on_schedule, LATCHED_QOS)
 
+    def lacks_schedule(self) -> bool:
+        """The node follows the schedule and has none yet."""
+        return self._schedule_sub is not None and self.schedule is None
+
     def waiting_for(self) -> str:
         """What the waiting samples lack, for the log."""
-        if self._schedule_sub is not None and self.schedule is None:
-            return f"the reference schedule on {REFERENCE}"
-        return "an input"
+        return f"the reference schedule on {REFERENCE}" if self.lacks_schedule() else "an input"
 
     def check_stuck(self) -> None:
         """Every :attr:`stuck_check_s`: samples waiting at two looks in a row with no answer
         between are stuck on an input. A schedule its reader holds unannounced (the executor was
         never told of it) is taken by hand and logged; otherwise a throttled warning names what
         is missing."""
-        seen = (self.answered, len(self._waiting)) if self._waiting else None
-        stuck = seen is not None and self._stuck_seen is not None and self._stuck_seen[0] == self.answered
-        self._stuck_seen = seen
+        stuck = bool(self._waiting) and self._stuck_seen == self.answered
+        self._stuck_seen = self.answered if self._waiting else None
         if not stuck:
             return
-        if self._schedule_sub is not None and self.schedule is None:
+        if self.lacks_schedule():
             msg = take_waiting(self._schedule_sub)
             if msg is not None:
                 self.get_logger().warning(f"the reference schedule was in its reader unannounced; taken "
