@@ -7,13 +7,13 @@ import contextlib
 import itertools
 import os
 import pathlib
-import shutil
 import signal
 import subprocess
 import sys
 import time
 
 from fjm_control.tools.run import UDP_PROFILE, config_file
+from fjm_control.tools.stacks import save_native_stacks
 
 TEST_DISCOVERY = "SYSTEM_DEFAULT"
 """``ROS_AUTOMATIC_DISCOVERY_RANGE`` of the tests' processes: with :data:`UDP_PROFILE` (below)
@@ -122,36 +122,16 @@ def processes(env: dict[str, str], tmp: pathlib.Path, *nodes: tuple[str, list[st
                 raise AssertionError(f"{exe} did not stop on SIGINT; log:\n{(tmp / f'{exe}.log').read_text()}")
 
 
-def save_native_stacks(pid: int) -> None:
-    """Write the native stacks of every thread of process ``pid`` (``gdb``, where installed) to
-    ``<its stdout file>.stacks.txt``: the Python stacks of ``PYTHONFAULTHANDLER`` end where a
-    hang enters the middleware."""
-    gdb = shutil.which("gdb")
-    try:
-        out = os.readlink(f"/proc/{pid}/fd/1")
-    except OSError:
-        return
-    if gdb is None or not out.startswith("/"):
-        return
-    with open(out + ".stacks.txt", "w") as f:
-        try:
-            subprocess.run([gdb, "-p", str(pid), "-batch", "-ex", "thread apply all bt"], stdout=f,
-                           stderr=subprocess.STDOUT, timeout=60)
-        except subprocess.TimeoutExpired:
-            f.write("gdb took over 60 s\n")
-
-
 def stop_processes(procs: dict[str, subprocess.Popen], grace: float = 15.0) -> dict[str, int | None]:
-    """SIGINT every live process and wait ``grace`` s in all; exit codes (None: had to be
-    killed, by SIGABRT first, so that ``PYTHONFAULTHANDLER`` writes its stacks to its log)."""
-    for p in procs.values():
+    """SIGINT each live process in turn and wait ``grace`` s for it before the next (as ``fjm
+    run`` does, see :func:`fjm_control.tools.run.stop_all`); exit codes (None: had to be killed,
+    by SIGABRT first, so that ``PYTHONFAULTHANDLER`` writes its stacks to its log)."""
+    codes: dict[str, int | None] = {}
+    for n, p in procs.items():
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
-    codes: dict[str, int | None] = {}
-    deadline = time.monotonic() + grace
-    for n, p in procs.items():
         try:
-            codes[n] = p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            codes[n] = p.wait(timeout=grace)
         except subprocess.TimeoutExpired:
             save_native_stacks(p.pid)
             p.send_signal(signal.SIGABRT)

@@ -6,6 +6,8 @@ The EventsExecutor of these wheels ignores signals inside an unbounded
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import signal
 import sys
 import time
@@ -23,6 +25,33 @@ from fjm_control.ros import entry, realtime
 from fjm_control.ros.parameters import warn_unknown_overrides
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+TEARDOWN_S = 10
+"""s a process's middleware teardown (destroying its nodes, shutting rclpy down) may take: then
+its threads' stacks go to stderr and, a second later, SIGALRM ends it (exit status -14, see
+:data:`TEARDOWN_CUT`). Bounds :data:`TEARDOWN_SPIN`; a normal teardown takes a fraction of it."""
+TEARDOWN_CUT = -signal.SIGALRM
+"""The exit status of a process whose teardown :data:`TEARDOWN_S` cut short (its work was done)."""
+TEARDOWN_SPIN = "https://github.com/eProsima/Fast-DDS/issues/6513"
+"""Fast DDS 3.2's ``DomainParticipant::set_listener``, called when a participant is destroyed,
+waits for a running discovery callback with an infinite timeout; built without
+``pthread_cond_clockwait`` (the registry's wheels are) that wait never sleeps, keeps the mutex the
+callback needs to finish, and spins forever. Peers tearing down together send those callbacks."""
+
+
+@contextlib.contextmanager
+def bounded_teardown(seconds: int = TEARDOWN_S):
+    """Within: :data:`TEARDOWN_S`'s bound (stacks to stderr after ``seconds - 1`` s, SIGALRM at
+    ``seconds``); both cancelled on leaving."""
+    faulthandler.dump_traceback_later(max(1, seconds - 1), file=sys.stderr)
+    old = signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        faulthandler.cancel_dump_traceback_later()
+        signal.signal(signal.SIGALRM, old)
 
 
 def make_executor(context: Any = None) -> Any:
@@ -128,7 +157,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
     :mod:`fjm_control.ros.entry`), build the nodes, apply the real-time request of the environment,
     log ``ready`` from each (a client's proof that the process has matched it, see
     :mod:`fjm_control.ros.first_call`), spin them together until a signal or a node is
-    ``finished``, then destroy them and shut down.
+    ``finished``, then destroy them and shut down, within :func:`bounded_teardown`.
 
     Returns 0, or 2 when a parameter file cannot be read, the ROS arguments cannot be parsed or
     a node refuses its parameters (``prog: message`` on stderr). Overrides that name no parameter
@@ -165,10 +194,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
             nodes[0].get_logger().warning(f"real-time request refused: {refused}")
         spin_nodes(nodes, stop)
     finally:
-        for node in nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
+        with bounded_teardown():
+            for node in nodes:
+                node.destroy_node()
+            if rclpy.ok():
+                rclpy.try_shutdown()
     return 0
 
 

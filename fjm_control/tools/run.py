@@ -1,8 +1,8 @@
 """``fjm run``: bring up a whole control scheme as separate ROS processes on the simulated plant.
 
 Starts each node of the scheme through its entry point with the scheme's
-parameter file, records ``/fjm/joint_states`` in this process, stops every
-node with SIGINT (then SIGTERM, then SIGKILL) and prints the metrics of the
+parameter file, records ``/fjm/joint_states`` in this process, stops the
+nodes one at a time with SIGINT (then SIGTERM, then SIGKILL) and prints the metrics of the
 recorded step response (the keys of ``fjm reproduce --json``).
 
 DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
@@ -33,7 +33,10 @@ from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.evaluation import paper_metrics
 from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
 from fjm_control.tools.progress import bar
+from fjm_control.tools.shm import clean_shm, shm_entries
+from fjm_control.tools.stacks import save_native_stacks
 from fjm_control.ros.entry import STACKS_SIGNAL, stop_signals_held
+from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S, TEARDOWN_SPIN
 from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
@@ -327,20 +330,45 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
 
 
 def stop_all(procs: dict[str, subprocess.Popen], grace: float = STOP_GRACE_S) -> dict[str, int]:
-    """SIGINT every process, then SIGTERM, then :data:`~fjm_control.ros.entry.STACKS_SIGNAL`
-    (a node's entry point prints its threads' stacks into its log), then SIGKILL; their exit codes."""
-    for p in procs.values():
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for sig, wait in ((None, grace), (signal.SIGTERM, 2.0), (STACKS_SIGNAL, 0.5), (signal.SIGKILL, 2.0)):
-        if sig is not None:
-            for p in procs.values():
-                if p.poll() is None:
-                    p.send_signal(sig)
-        deadline = time.monotonic() + wait
-        while time.monotonic() < deadline and any(p.poll() is None for p in procs.values()):
-            time.sleep(0.02)
-    return {n: p.wait() for n, p in procs.items()}
+    """Stop each process in turn, in ``procs``' order, each exited before the next is signalled:
+    SIGINT, then SIGTERM, then :data:`~fjm_control.ros.entry.STACKS_SIGNAL` (a node's entry point
+    prints its threads' stacks into its log, after their native stacks are saved beside it, see
+    :mod:`~fjm_control.tools.stacks`), then SIGKILL; their exit codes.
+
+    One at a time because of Fast DDS 3.2: a participant being destroyed while one of its
+    discovery callbacks runs spins (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), and peers that
+    tear down together are what send those callbacks."""
+    codes: dict[str, int] = {}
+    for name, p in procs.items():
+        codes[name] = _stop_one(p, grace)
+    return codes
+
+
+def _stop_one(p: subprocess.Popen, grace: float) -> int:
+    for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 2.0), (STACKS_SIGNAL, 0.5), (signal.SIGKILL, 2.0)):
+        if p.poll() is not None:
+            break
+        if sig == STACKS_SIGNAL:
+            save_native_stacks(p.pid)
+        p.send_signal(sig)
+        try:
+            p.wait(timeout=wait)
+        except subprocess.TimeoutExpired:
+            pass
+    return p.wait()
+
+
+def crashed_nodes(codes: dict[str, int], shm_before: set[str], log=print) -> dict[str, int]:
+    """The nodes of ``codes`` (exit statuses) that failed. A node whose teardown was cut short
+    (:data:`~fjm_control.ros.spin.TEARDOWN_CUT`) had done its work: it gets a warning, and the
+    Fast DDS files that appeared since ``shm_before`` and no live process uses are removed."""
+    cut = sorted(n for n, c in codes.items() if c == TEARDOWN_CUT)
+    if cut:
+        removed = clean_shm(shm_before)
+        log(f"fjm run: warning: the middleware teardown of {', '.join(cut)} did not end in {TEARDOWN_S} s "
+            f"and was cut short (Fast DDS spinning at participant destruction, {TEARDOWN_SPIN}; "
+            f"stacks in its log); {len(removed)} shared-memory files left behind removed")
+    return {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130, TEARDOWN_CUT)}
 
 
 TRANSPORTS = ("udp", "shm")
@@ -411,6 +439,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                                            "FASTDDS_DEFAULT_PROFILES_FILE") if k in env})
     rec = Recording()
     procs: dict[str, subprocess.Popen] = {}
+    shm_before = shm_entries()
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
     n_expected = int(round(duration * rate)) + 1
 
@@ -484,7 +513,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
         if recorder:
             codes |= stop_all(recorder, grace=30.0)
     wall = time.monotonic() - t0
-    crashed = {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130)}
+    crashed = crashed_nodes(codes, shm_before, log)
     if crashed:
         tails = {n: (logdir / f"{n}.log").read_text()[-2000:] for n in crashed}
         raise RuntimeError(f"nodes exited with errors {crashed}:\n" +

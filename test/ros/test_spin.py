@@ -152,3 +152,25 @@ def test_waiting_for_acks_shares_one_budget_and_says_whether_all_came(monkeypatc
     assert fast.asked == [pytest.approx(2.0)] and dead.asked == [pytest.approx(1.9)]
     assert late.asked == [pytest.approx(0.0)] and other.asked == [], "a node without ack_wait_s does not wait"
     assert spin.wait_for_acks([SimpleNamespace(publishers=[FakePublisher(0.1, clock)], ack_wait_s=2.0)]) is True
+
+
+def test_a_teardown_that_never_ends_is_cut_short_after_printing_its_stacks():
+    import subprocess
+    import sys
+
+    from fjm_control.ros.spin import TEARDOWN_CUT
+
+    code = "from fjm_control.ros.spin import bounded_teardown\nwith bounded_teardown(2):\n    while True:\n        pass\n"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == TEARDOWN_CUT, (p.returncode, p.stderr)
+    assert "Timeout" in p.stderr and "<string>" in p.stderr, p.stderr
+
+
+def test_a_teardown_that_ends_leaves_no_bound_behind():
+    import subprocess
+    import sys
+
+    code = ("import time\nfrom fjm_control.ros.spin import bounded_teardown\nwith bounded_teardown(1):\n    pass\n"
+            "time.sleep(2.5)\nprint('alive')\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout.strip() == "alive" and "Timeout" not in p.stderr, (p.returncode, p.stderr)
