@@ -484,11 +484,17 @@ def _sign_deflection(samples: Sequence[Sample], c: Contract) -> Verdict:
 
 
 def _effort_echo(samples: Sequence[Sample], c: Contract) -> Verdict:
+    """Each sign phase's samples report its voltage, or 0 V (the watchdog), or the voltage of the
+    phase before (+V in ``sign -``: a late command still applied, past :attr:`Contract.settle_ns`
+    on a loaded machine); any other value is wrong."""
     parts, fails, wrong = [], [], False
-    for name, want in (("sign +", c.probe_volts), ("sign -", -c.probe_volts)):
+    for name, want, before in (("sign +", c.probe_volts, 0.0), ("sign -", -c.probe_volts, c.probe_volts)):
         w = _phase(samples, name, c)
         match, zero, other = _echo(w, want)
-        parts.append(f"{want:+g} V: {match}/{len(w)} samples report it, {zero} report 0 V (watchdog)")
+        held = [v for v in other if _close(v, before)]
+        other = [v for v in other if not _close(v, before)]
+        parts.append(f"{want:+g} V: {match}/{len(w)} samples report it, {zero} report 0 V (watchdog)"
+                     + (f", {len(held)} the {before:+g} V before (late)" if held else ""))
         if other:
             fails.append(f"{len(other)} report other values (e.g. {other[0]:g} V)")
             wrong = True

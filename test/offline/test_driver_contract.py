@@ -129,6 +129,16 @@ def test_a_starved_checker_fails_clauses_as_late_only():
     assert dc.LATE_NOTE in dc.format_report(verdicts, dc.Contract(), "late")
 
 
+def test_the_voltage_of_the_phase_before_applied_late_is_a_late_command_not_a_wrong_value():
+    """Answers 60 ms late that the driver still applies (it enforces no command age): the first
+    samples of ``sign -`` past the settling time still report +1 V."""
+    verdicts, samples = loopback(latency=0.03, module=SimpleNamespace(ENFORCE_MAX_AGE=False))
+    effort = next(v for v in verdicts if v.clause == "effort = applied voltage")
+    report = dc.format_report(verdicts, dc.Contract(), "late")
+    assert "the +1 V before (late)" in effort.detail and "other values" not in effort.detail, report
+    assert effort.status == "pass" or effort.late, report
+
+
 def test_late_commands_still_pass_and_a_lagging_watchdog_is_reported():
     verdicts, _ = loopback(latency=0.0015)
     assert failing(verdicts) == set(), dc.format_report(verdicts, dc.Contract(), "late")
