@@ -44,9 +44,10 @@ IDLE_READER = "fjm_control.nodes.idle_reader"
 PLANTS = ("plant_sim", "external")
 STOP_GRACE_S = 15.0
 """s a node gets after SIGINT before SIGTERM: the plant stops its clock, writes its statistics
-and waits for its readers' acknowledgements, and any node's teardown has taken more than 5 s
-on a loaded machine (a fresh-clone run beside two busy loops SIGTERMed four controllers that
-had logged their exit); a node that is done exits at once."""
+and waits for its readers' acknowledgements; a node's own teardown ends within
+:data:`~fjm_control.ros.spin.TEARDOWN_S` (a fresh-clone run beside two busy loops once SIGTERMed
+four controllers that had logged their exit: Fast DDS's spin, stopped together); a node that is
+done exits at once."""
 LOCKSTEP_DRAIN_S = 2.0
 """A lock-step plant exits after its last sample, possibly before this process has taken in the
 last ones still in flight: the record ends only once no sample has come for this long."""
@@ -338,10 +339,7 @@ def stop_all(procs: dict[str, subprocess.Popen], grace: float = STOP_GRACE_S) ->
     One at a time because of Fast DDS 3.2: a participant being destroyed while one of its
     discovery callbacks runs spins (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), and peers that
     tear down together are what send those callbacks."""
-    codes: dict[str, int] = {}
-    for name, p in procs.items():
-        codes[name] = _stop_one(p, grace)
-    return codes
+    return {name: _stop_one(p, grace) for name, p in procs.items()}
 
 
 def _stop_one(p: subprocess.Popen, grace: float) -> int:
