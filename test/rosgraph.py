@@ -168,8 +168,13 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.01)
         return cond()
 
-    def close(self) -> None:
+    def close(self, gone: tuple[str, ...] = ()) -> None:
+        """Destroy the probe; ``gone``: nodes just stopped, whose leaving the graph it waits for
+        first (:func:`fjm_control.ros.spin.wait_gone`)."""
+        from fjm_control.ros.spin import wait_gone
+
         self.executor.shutdown()
+        wait_gone(self.node, gone)
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.context)
 

@@ -11,7 +11,7 @@ import faulthandler
 import signal
 import sys
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Collection, Sequence
 
 import rclpy
 from rclpy.node import Node
@@ -37,6 +37,24 @@ TEARDOWN_SPIN = "https://github.com/eProsima/Fast-DDS/issues/6513"
 waits for a running discovery callback with an infinite timeout; built without
 ``pthread_cond_clockwait`` (the registry's wheels are) that wait never sleeps, keeps the mutex the
 callback needs to finish, and spins forever. Peers tearing down together send those callbacks."""
+
+
+PEERS_GONE_S = 5.0
+"""s :func:`wait_gone` waits: a peer that stops leaves the graph within milliseconds (its
+participant says goodbye on destruction); one killed leaves only when its lease expires."""
+
+
+def wait_gone(node: Node, names: Collection[str], timeout: float = PEERS_GONE_S) -> bool:
+    """Wait until no node named in ``names`` is left in ``node``'s graph: the removal of their
+    participants, and the discovery callbacks it brings, is over, so that ``node``'s own can be
+    destroyed next (:data:`TEARDOWN_SPIN`). True once gone, False after ``timeout`` s."""
+    wanted = set(names)
+    end = time.monotonic() + timeout
+    while wanted.intersection(n for n, _ in node.get_node_names_and_namespaces()):
+        if time.monotonic() >= end:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 @contextlib.contextmanager

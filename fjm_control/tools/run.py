@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -285,10 +286,13 @@ class Recording:
         return np.array(keys, dtype=np.int64), np.array([self.samples[k] for k in keys])
 
 
-def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
+def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     """Record the joint states (by joint name) and the schedule into ``rec`` until ``stop_when(rec)``
-    or ``timeout`` s; ``on_tick(node)`` once first, then ``on_tick(None)`` every 0.05 s.
-    KeyboardInterrupt on SIGINT, after clean-up."""
+    or ``timeout`` s; ``on_tick(node)`` once first, then ``on_tick(None)`` every 0.05 s. Then
+    ``stop()`` stops the graph and returns the names of its nodes, and this process's node is
+    destroyed once they have left its graph (:func:`~fjm_control.ros.spin.wait_gone`), not while
+    they tear down (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`). KeyboardInterrupt on SIGINT,
+    after clean-up."""
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -296,7 +300,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
     from fjm_control.core.messages import BadMessage, read_joint_sample, read_schedule, read_stamp
     from fjm_control.core.topics import JOINT_STATES, REFERENCE
     from fjm_control.ros.qos import LATCHED_QOS, RUN_RECORDER_QOS
-    from fjm_control.ros.spin import record_signals, spin_nodes
+    from fjm_control.ros.spin import record_signals, spin_nodes, wait_gone
 
     rclpy.init(args=["fjm_run"])
     node = rclpy.create_node("fjm_run_recorder")
@@ -324,8 +328,11 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick) -> None:
         spin_nodes([node], interrupted, until, period=0.05)
     finally:
         signal.signal(signal.SIGINT, old[signal.SIGINT])
-        node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            wait_gone(node, stop())
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
     if interrupted:
         raise KeyboardInterrupt
 
@@ -354,6 +361,18 @@ def _stop_one(p: subprocess.Popen, grace: float) -> int:
         except subprocess.TimeoutExpired:
             pass
     return p.wait()
+
+
+def node_names(procs: Iterable[str], composed: Iterable[str]) -> set[str]:
+    """The ROS node names of ``fjm run``'s processes ``procs``; ``composed``: the nodes the
+    ``composed`` process holds."""
+    names: set[str] = set()
+    for p in procs:
+        if p == "composed":
+            names.update(composed)
+        else:
+            names.add("idle_reader" if p.startswith("idle_reader") else p)
+    return names
 
 
 def crashed_nodes(codes: dict[str, int], shm_before: set[str], log=print) -> dict[str, int]:
@@ -496,20 +515,30 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
 
     t0 = time.monotonic()
     cpu: dict[str, float] = {}
-    try:
-        _record(done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn)
+    codes: dict[str, int] = {}
+
+    def stop() -> set[str]:
         if warm:
             end = {n: _cpu_seconds(p.pid) for n, p in procs.items()}
             span = time.monotonic() - warm["t"]
-            cpu = {n: 100.0 * (end[n] - warm["cpu"][n]) / span for n in end
-                   if end[n] is not None and warm["cpu"][n] is not None}
-    finally:
+            cpu.update({n: 100.0 * (end[n] - warm["cpu"][n]) / span for n in end
+                        if end[n] is not None and warm["cpu"][n] is not None})
+        own = procs.get("plant_sim", procs.get("composed"))
+        if lockstep and own is not None and len(rec.samples) >= n_expected:
+            # It ends by itself after its last sample: no other teardown while its own runs.
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                own.wait(timeout=LOCKSTEP_ACK_WAIT_S + TEARDOWN_S)
         recorder = {n: p for n, p in procs.items() if n == "recorder"}
         # The plant after its command sources, so that its watchdog leaves 0 V applied.
-        codes = stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")})
-        codes |= stop_all({n: p for n, p in procs.items() if n == "plant_sim"})
+        codes.update(stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")}))
+        codes.update(stop_all({n: p for n, p in procs.items() if n == "plant_sim"}))
         if recorder:
-            codes |= stop_all(recorder, grace=30.0)
+            codes.update(stop_all(recorder, grace=30.0))
+        # A killed process says no goodbye: it leaves the graph only when its lease expires.
+        return node_names((n for n, c in codes.items() if c not in (-signal.SIGKILL, TEARDOWN_CUT)),
+                          SCHEME_NODES[scheme])
+
+    _record(done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
     wall = time.monotonic() - t0
     crashed = crashed_nodes(codes, shm_before, log)
     if crashed:

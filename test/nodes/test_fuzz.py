@@ -115,7 +115,7 @@ def graph(tmp_path):
         yield probe, procs
     finally:
         procs.stop()
-        probe.close()
+        probe.close(gone=tuple(procs.procs))
 
 
 def ros():

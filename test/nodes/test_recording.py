@@ -93,7 +93,7 @@ def test_recorder_stores_exactly_what_was_published(tmp_path, storage):
         probe.spin_until(lambda: False, 1.5)
     finally:
         _stop(proc, log)
-        probe.close()
+        probe.close(gone=("recorder",))
     r = read_bag(bag)
     assert r.storage == storage
     assert r.topics[JOINT_STATES][1] == 1500 and r.topics[REFERENCE][1] == 1

@@ -174,3 +174,32 @@ def test_a_teardown_that_ends_leaves_no_bound_behind():
             "time.sleep(2.5)\nprint('alive')\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0 and p.stdout.strip() == "alive" and "Timeout" not in p.stderr, (p.returncode, p.stderr)
+
+
+def names_in_graph(node) -> set[str]:
+    return {n for n, _ in node.get_node_names_and_namespaces()}
+
+
+def test_wait_gone_ends_once_a_stopped_peer_has_left_the_graph_and_not_before(domain, ros, tmp_path):
+    import subprocess
+    import time
+
+    from fjm_control.ros.spin import wait_gone
+    from rosgraph import BIN, env_for, stop_processes
+
+    node = make(ros, "watcher")
+    with open(tmp_path / "mixer.log", "w") as f:
+        p = subprocess.Popen([str(BIN / "mixer")], env=env_for(domain, tmp_path), stdout=f,
+                             stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        while "mixer" not in names_in_graph(node) and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.05)
+        assert "mixer" in names_in_graph(node), (tmp_path / "mixer.log").read_text()
+        assert not wait_gone(node, {"mixer", "absent"}, timeout=0.2)
+    finally:
+        codes = stop_processes({"mixer": p})
+    assert codes == {"mixer": 0}
+    # Past the 20 s lease: gone even if the goodbye was lost.
+    assert wait_gone(node, {"mixer", "absent"}, timeout=30.0)
+    assert "mixer" not in names_in_graph(node) and "watcher" in names_in_graph(node)

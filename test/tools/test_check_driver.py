@@ -162,7 +162,7 @@ def test_the_checker_refuses_while_another_node_commands(domain, tmp_path):
         code, report = check([])
     finally:
         stop(p, tmp_path, "plant_sim")
-        probe.close()
+        probe.close(gone=("plant_sim",))
     assert code == 2
     assert "refusing" in report["error"] and "test_probe" in report["error"]
 

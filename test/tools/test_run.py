@@ -172,3 +172,27 @@ def test_stop_all_signals_each_process_only_once_the_one_before_has_exited():
     times = {n: dict((w, float(t)) for w, t in (line.split() for line in p.stdout.read().splitlines()))
              for n, p in procs.items()}
     assert times["a"]["exiting"] < times["b"]["signalled"] and times["b"]["exiting"] < times["c"]["signalled"]
+
+
+@pytest.mark.ros
+def test_fjm_runs_own_node_is_destroyed_after_the_graph_is_stopped_not_while(domain):
+    import rclpy
+
+    from fjm_control.tools.run import Recording, _record
+
+    alive_at_stop = []
+
+    def stop():
+        alive_at_stop.append(rclpy.ok())
+        return {"absent"}
+
+    _record(lambda r: True, 5.0, Recording(), lambda node: None, stop)
+    assert alive_at_stop == [True] and not rclpy.ok()
+
+
+def test_node_names_are_the_processes_and_what_composed_holds():
+    from fjm_control.tools.run import node_names
+
+    assert node_names(["composed", "recorder", "idle_reader_0", "idle_reader_1"], ("plant_sim", "pd_flc")) == \
+        {"plant_sim", "pd_flc", "recorder", "idle_reader"}
+    assert node_names(["reference", "mixer"], ("plant_sim",)) == {"reference", "mixer"}
