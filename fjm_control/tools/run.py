@@ -291,8 +291,8 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     or ``timeout`` s; ``on_tick(node)`` once first, then ``on_tick(None)`` every 0.05 s. Then
     ``stop()`` stops the graph and returns the names of its nodes, and this process's node is
     destroyed once they have left its graph (:func:`~fjm_control.ros.spin.wait_gone`), not while
-    they tear down (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`). KeyboardInterrupt on SIGINT,
-    after clean-up."""
+    they tear down (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), within
+    :func:`~fjm_control.ros.spin.bounded_teardown`. KeyboardInterrupt on SIGINT, after clean-up."""
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -300,7 +300,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     from fjm_control.core.messages import BadMessage, read_joint_sample, read_schedule, read_stamp
     from fjm_control.core.topics import JOINT_STATES, REFERENCE
     from fjm_control.ros.qos import LATCHED_QOS, RUN_RECORDER_QOS
-    from fjm_control.ros.spin import record_signals, spin_nodes, wait_gone
+    from fjm_control.ros.spin import bounded_teardown, record_signals, spin_nodes, wait_gone
 
     rclpy.init(args=["fjm_run"])
     node = rclpy.create_node("fjm_run_recorder")
@@ -331,8 +331,9 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
         try:
             wait_gone(node, stop())
         finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
+            with bounded_teardown():
+                node.destroy_node()
+                rclpy.try_shutdown()
     if interrupted:
         raise KeyboardInterrupt
 
