@@ -462,6 +462,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     n_expected = int(round(duration * rate)) + 1
 
     warm: dict[str, object] = {}
+    names = tuple(n for n in SCHEME_NODES[scheme] if plant == "plant_sim" or n != "plant_sim")
 
     def spawn(node_handle) -> None:
         if node_handle is None:
@@ -471,7 +472,6 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             return
         if procs:
             return
-        names = tuple(n for n in SCHEME_NODES[scheme] if plant == "plant_sim" or n != "plant_sim")
         launches = {name: command(name) + node_args(name, spec, logdir) for name in names}
         if spec.composed:
             launches = {"composed": command("composed") + composed_args(spec, logdir, names)}
@@ -524,11 +524,11 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             span = time.monotonic() - warm["t"]
             cpu.update({n: 100.0 * (end[n] - warm["cpu"][n]) / span for n in end
                         if end[n] is not None and warm["cpu"][n] is not None})
-        own = procs.get("plant_sim", procs.get("composed"))
-        if lockstep and own is not None and len(rec.samples) >= n_expected:
+        clock = procs.get("plant_sim", procs.get("composed"))
+        if lockstep and clock is not None and len(rec.samples) >= n_expected:
             # It ends by itself after its last sample: no other teardown while its own runs.
             with contextlib.suppress(subprocess.TimeoutExpired):
-                own.wait(timeout=LOCKSTEP_ACK_WAIT_S + TEARDOWN_S)
+                clock.wait(timeout=LOCKSTEP_ACK_WAIT_S + TEARDOWN_S)
         recorder = {n: p for n, p in procs.items() if n == "recorder"}
         # The plant after its command sources, so that its watchdog leaves 0 V applied.
         codes.update(stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")}))
@@ -536,8 +536,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
         if recorder:
             codes.update(stop_all(recorder, grace=30.0))
         # A killed process says no goodbye: it leaves the graph only when its lease expires.
-        return node_names((n for n, c in codes.items() if c not in (-signal.SIGKILL, TEARDOWN_CUT)),
-                          SCHEME_NODES[scheme])
+        return node_names((n for n, c in codes.items() if c not in (-signal.SIGKILL, TEARDOWN_CUT)), names)
 
     _record(done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
     wall = time.monotonic() - t0
