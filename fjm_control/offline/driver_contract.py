@@ -267,11 +267,14 @@ def _well_formed(s: Sample) -> bool:
             and len(s.effort) == 2)
 
 
-def _mostly_zero(samples: Sequence[Sample], want: float) -> bool:
-    """Fewer than half of ``samples`` applied ``want`` (V) and the rest report 0 V (the watchdog's
-    answer to late commands)."""
+def _starved(samples: Sequence[Sample], want: float, c: Contract) -> bool:
+    """No sample applied a value other than ``want`` (V) or 0 V, and fewer than half of the
+    periods that ``samples`` span (by stamps, at :attr:`Contract.rate_hz`) are received samples
+    that applied ``want``: the watchdog's 0 V after late commands, or periods whose samples the
+    checker never received and so never answered, explain the shortfall."""
     match, zero, other = _echo(samples, want)
-    return not other and match < 0.5 * len(samples)
+    periods = (samples[-1].stamp_ns - samples[0].stamp_ns) * 1e-9 * c.rate_hz + 1 if samples else 0
+    return not other and match < 0.5 * max(len(samples), periods)
 
 
 def _failed_if(clause: str, parts: list[str], fails: list[str], wrong: bool, figures: dict | None = None) -> Verdict:
@@ -459,7 +462,7 @@ def _sign_hub(samples: Sequence[Sample], c: Contract) -> Verdict:
         return Verdict("sign: hub", "pass", detail, figures)
     if d <= -SIGN_MIN_RAD:
         return Verdict("sign: hub", "fail", detail + ": sign reversed", figures)
-    late = _mostly_zero(w, c.probe_volts)
+    late = _starved(w, c.probe_volts, c)
     return Verdict("sign: hub", "fail", detail + f": did not move (need {SIGN_MIN_RAD} rad)"
                    + _late_note(late), figures, late)
 
@@ -478,7 +481,7 @@ def _sign_deflection(samples: Sequence[Sample], c: Contract) -> Verdict:
     if hi >= DEFLECTION_MIN_RAD and hi > -lo:
         return Verdict("sign: deflection", "fail", detail + ": reversed (alpha > 0 while accelerating +)",
                        figures)
-    late = _mostly_zero(w, c.probe_volts)
+    late = _starved(w, c.probe_volts, c)
     return Verdict("sign: deflection", "fail", detail + ": no deflection seen" + _late_note(late),
                    figures, late)
 
@@ -564,7 +567,7 @@ def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None)
     j = next((i for i, s in enumerate(hub) if not abs(s.theta) <= lim), None)
     if j is None:
         peak = max(abs(s.theta) for s in hub)
-        late = _mostly_zero([s for s in hub if s.phase == "hub drive"], c.probe_volts)
+        late = _starved([s for s in hub if s.phase == "hub drive"], c.probe_volts, c)
         return [Verdict(n, "fail", f"the hub never passed the limit (reached {deg(peak):.1f} deg of "
                         f"{deg(lim):g})" + _late_note(late), late=late) for n in names]
     latched = [s for s in hub[j + 2:] if s.phase in ("hub drive", "hub latched")]

@@ -34,11 +34,12 @@ class LoopContext(dc.Context):
 
 
 def loopback(profile="srv02", voltage_limit=10.0, hub_deg=90.0, module=None, latency=0.0004,
-             contract=None, ctx=None, delivered=lambda k: True):
+             contract=None, ctx=None, delivered=lambda k: True, received=lambda k: True):
     """Run the checker's program against a DriverCore stepping at 1 kHz: a command published on
     receipt of sample k arrives ``2 latency`` later and acts from the first tick after that;
     only those with ``delivered(k)`` arrive at all; one later than the 4 ms ``max_command_age``
-    after the sample it answers is dropped, as the driver template does."""
+    after the sample it answers is dropped, as the driver template does. The checker receives
+    (and answers) only the samples with ``received(k)``."""
     dt = 1e-3
     device_cls = getattr(module, "DEVICE", SimulatedDevice)
     guard_cls = getattr(module, "GUARD", Guard)
@@ -74,6 +75,9 @@ def loopback(profile="srv02", voltage_limit=10.0, hub_deg=90.0, module=None, lat
         s = dc.Sample(ns, int(round((t + latency) * 1e9)), tuple(name), tuple(pos), tuple(vel), tuple(eff))
         sent.published(ns, t)
         core.actuate(t)
+        if not received(k):
+            k += 1
+            continue
         try:
             step = gen.send(s)
         except StopIteration:
@@ -127,6 +131,18 @@ def test_a_starved_checker_fails_clauses_as_late_only():
     assert {"effort = applied voltage", "clamp"} <= set(failed), dc.format_report(verdicts, dc.Contract(), "starved")
     assert [c for c, v in failed.items() if not v.late] == [], dc.format_report(verdicts, dc.Contract(), "starved")
     assert dc.LATE_NOTE in dc.format_report(verdicts, dc.Contract(), "late")
+
+
+def test_a_checker_that_misses_most_samples_fails_clauses_as_late_only():
+    """The checker receives 10 consecutive samples in every 100 (a loaded machine that stops its
+    process for 90 ms at a time; seen with plant_sim beside two busy loops): most samples it sees
+    report the voltage it sent, but the driver applied it in few periods, so the hub hardly
+    moves. Judged by the periods a phase spans, not by the samples received, those failures are
+    marked late."""
+    verdicts, samples = loopback("paper", None, received=lambda k: k % 100 < 10)
+    failed = {v.clause: v for v in verdicts if v.status == "fail"}
+    assert "sign: hub" in failed, dc.format_report(verdicts, dc.Contract(), "bursts")
+    assert [c for c, v in failed.items() if not v.late] == [], dc.format_report(verdicts, dc.Contract(), "bursts")
 
 
 def test_the_voltage_of_the_phase_before_applied_late_is_a_late_command_not_a_wrong_value():
