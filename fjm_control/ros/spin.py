@@ -42,19 +42,47 @@ callback needs to finish, and spins forever. Peers tearing down together send th
 PEERS_GONE_S = 5.0
 """s :func:`wait_gone` waits: a peer that stops leaves the graph within milliseconds (its
 participant says goodbye on destruction); one killed leaves only when its lease expires."""
+GHOST_S = 0.5
+"""s a stopped node may stay listed with none of its topics' endpoints left before
+:func:`wait_gone` takes it for gone. rmw_dds_common's graph cache re-creates a participant's
+entry from a ``ros_discovery_info`` sample it reads after the participant's removal
+(``GraphCache::update_participant_entities``), and nothing removes that entry again: the node's
+name stays listed for good (seen in 1 stop of 20 beside two busy loops). Its endpoints, which
+come from DDS discovery alone, are gone with the participant."""
+
+
+def _with_endpoints(node: Node, names: set[str]) -> set[str]:
+    """The names in ``names`` of nodes that own a publisher or subscription in ``node``'s graph."""
+    found = set()
+    for topic, _ in node.get_topic_names_and_types():
+        for e in (*node.get_publishers_info_by_topic(topic), *node.get_subscriptions_info_by_topic(topic)):
+            if e.node_name in names:
+                found.add(e.node_name)
+    return found
 
 
 def wait_gone(node: Node, names: Collection[str], timeout: float = PEERS_GONE_S) -> bool:
     """Wait until no node named in ``names`` is left in ``node``'s graph: the removal of their
     participants, and the discovery callbacks it brings, is over, so that ``node``'s own can be
-    destroyed next (:data:`TEARDOWN_SPIN`). True once gone, False after ``timeout`` s."""
+    destroyed next (:data:`TEARDOWN_SPIN`). A name listed without endpoints for :data:`GHOST_S`
+    counts as gone. True once gone, False after ``timeout`` s."""
     wanted = set(names)
     end = time.monotonic() + timeout
-    while wanted.intersection(n for n, _ in node.get_node_names_and_namespaces()):
-        if time.monotonic() >= end:
+    bare_since = None
+    while True:
+        listed = wanted.intersection(n for n, _ in node.get_node_names_and_namespaces())
+        if not listed:
+            return True
+        now = time.monotonic()
+        if _with_endpoints(node, listed):
+            bare_since = None
+        elif bare_since is None:
+            bare_since = now
+        elif now - bare_since >= GHOST_S:
+            return True
+        if now >= end:
             return False
         time.sleep(0.01)
-    return True
 
 
 @contextlib.contextmanager

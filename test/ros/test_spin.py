@@ -180,11 +180,57 @@ def names_in_graph(node) -> set[str]:
     return {n for n, _ in node.get_node_names_and_namespaces()}
 
 
+class FakeGraph:
+    """``get_node_names_and_namespaces`` and the endpoint queries of a node, from two lists
+    (names listed, names owning endpoints) that change as the fake clock passes ``at`` s."""
+
+    def __init__(self, clock, phases):
+        self.clock, self.phases = clock, phases
+
+    def _now(self):
+        return next(p for p in reversed(self.phases) if self.clock[0] >= p[0])
+
+    def get_node_names_and_namespaces(self):
+        return [(n, "/") for n in self._now()[1]]
+
+    def get_topic_names_and_types(self):
+        return [("/fjm/voltage_cmd", ["sensor_msgs/msg/JointState"])]
+
+    def get_publishers_info_by_topic(self, topic):
+        from types import SimpleNamespace
+
+        return [SimpleNamespace(node_name=n) for n in self._now()[2]]
+
+    def get_subscriptions_info_by_topic(self, topic):
+        return []
+
+
+@pytest.mark.parametrize("phases, timeout, want, waited", [
+    ([(0.0, ["mixer"], ["mixer"]), (0.3, [], [])], 5.0, True, 0.3),
+    ([(0.0, ["mixer"], ["mixer"])], 2.0, False, 2.0),
+    ([(0.0, ["mixer"], ["mixer"]), (0.3, ["mixer"], [])], 5.0, True, 0.8),
+    ([(0.0, ["mixer"], [])], 0.2, False, 0.2),
+    ([(0.0, ["mixer", "pd_flc"], ["mixer", "pd_flc"]), (0.3, ["mixer", "pd_flc"], ["pd_flc"])], 2.0, False, 2.0),
+    ([(0.0, ["watcher"], ["watcher"])], 5.0, True, 0.0),
+], ids=["left", "stays", "ghost", "ghost-not-yet", "one-ghost-one-alive", "never-there"])
+def test_wait_gone_takes_a_name_listed_without_endpoints_for_ghost_s_as_gone(monkeypatch, phases, timeout, want,
+                                                                             waited):
+    """A ghost (listed, no endpoints) is gone after :data:`GHOST_S`; a name that owns endpoints
+    is not gone until it leaves the list, whatever the timeout."""
+    from fjm_control.ros import spin
+
+    clock = [0.0]
+    monkeypatch.setattr(spin.time, "monotonic", lambda: clock[0])
+    monkeypatch.setattr(spin.time, "sleep", lambda s: clock.__setitem__(0, clock[0] + s))
+    assert spin.wait_gone(FakeGraph(clock, phases), {"mixer", "pd_flc"}, timeout=timeout) is want
+    assert clock[0] == pytest.approx(waited, abs=0.011)
+
+
 def test_wait_gone_ends_once_a_stopped_peer_has_left_the_graph_and_not_before(domain, ros, tmp_path):
     import subprocess
     import time
 
-    from fjm_control.ros.spin import wait_gone
+    from fjm_control.ros.spin import GHOST_S, _with_endpoints, wait_gone
     from rosgraph import BIN, env_for, stop_processes
 
     node = make(ros, "watcher")
@@ -193,13 +239,13 @@ def test_wait_gone_ends_once_a_stopped_peer_has_left_the_graph_and_not_before(do
                              stderr=subprocess.STDOUT)
     try:
         deadline = time.monotonic() + 60
-        while "mixer" not in names_in_graph(node) and time.monotonic() < deadline and p.poll() is None:
+        while not _with_endpoints(node, {"mixer"}) and time.monotonic() < deadline and p.poll() is None:
             time.sleep(0.05)
         assert "mixer" in names_in_graph(node), (tmp_path / "mixer.log").read_text()
-        assert not wait_gone(node, {"mixer", "absent"}, timeout=0.2)
+        assert not wait_gone(node, {"mixer", "absent"}, timeout=2 * GHOST_S)
     finally:
         codes = stop_processes({"mixer": p})
     assert codes == {"mixer": 0}
-    # Past the 20 s lease: gone even if the goodbye was lost.
+    # Past the 20 s lease: gone even if the goodbye was lost (listed as a ghost, at most).
     assert wait_gone(node, {"mixer", "absent"}, timeout=30.0)
-    assert "mixer" not in names_in_graph(node) and "watcher" in names_in_graph(node)
+    assert "watcher" in names_in_graph(node)
