@@ -84,9 +84,11 @@ def _release() -> None:
 
 
 def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:
+    """The environment of a test's processes: its own domain, and its ROS logs and temporary
+    files (``fjm run``'s logs without ``--out``) under ``tmp``, not in /tmp."""
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE=TEST_DISCOVERY,
-               ROS_LOG_DIR=str(tmp / "roslog"), PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
+               ROS_LOG_DIR=str(tmp / "roslog"), TMPDIR=str(tmp), PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
     return env
 
 
