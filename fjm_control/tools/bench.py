@@ -48,7 +48,7 @@ from the plant (its loop statistics) and /proc (CPU after the first second):
 * ``settings.machine``: CPU model, cores, kernel, Python.
 
 (f) Stalls of the surviving nodes after ``kill -9``, per Fast DDS transport (shared memory,
-today's default, then UDP on loopback), side by side in the same run: PD-FLC-FLC with the ZVDD
+then UDP on loopback, ``fjm run``'s default), side by side in the same run: PD-FLC-FLC with the ZVDD
 shaper at 500 Hz, ``stall_kills`` kills cycling over the non-plant nodes, each restarted; the
 rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.tools.stalls`.
 
@@ -129,7 +129,7 @@ class Settings:
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
                 graph_s=60.0, scale_s=10.0, variants=("separate", "separate_bag", "separate_bag_niced",
                                                       "separate_bag_busy", "separate_bag_busy_niced",
-                                                      "separate_aligned", "separate_udp",
+                                                      "separate_aligned", "separate_shm",
                                                       "separate_best_effort", "separate_bag_best_effort",
                                                       "separate_timer_clock", "separate_bag_timer_clock",
                                                       "separate_ten_deep", "separate_bag_ten_deep",
@@ -174,7 +174,7 @@ VARIANTS: dict[str, dict] = {
     "separate_gc_freeze": {"gc_mode": "freeze"},
     "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
     "separate_realtime_pinned": {"realtime": True, "pin": True},
-    "separate_udp": {"transport": "udp"},
+    "separate_shm": {"transport": "shm"},
     "separate_best_effort": {"params": BEST_EFFORT},
     "separate_bag_best_effort": {"bag": True, "params": BEST_EFFORT},
     "separate_ten_deep": {"params": TEN_DEEP},

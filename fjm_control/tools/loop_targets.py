@@ -18,6 +18,7 @@ from typing import Callable
 
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
+from fjm_control.tools.run import DEFAULT_TRANSPORT
 
 GRAPH_SCHEME = "pd_flc_flc"
 """The scheme of the bench's live graph and of the targets."""
@@ -152,10 +153,10 @@ def _kill_row(res: dict) -> tuple[str, bool | None]:
     st = res.get("stalls")
     if not st:
         return "-", None
-    parts = [f"{t}: {r['stalls']} stalls in {r['kills']} kills"
+    parts = [f"{t}{' (fjm run)' if t == DEFAULT_TRANSPORT else ''}: {r['stalls']} stalls in {r['kills']} kills"
              + (f", longest {r['longest_ms']:.0f} ms" if r.get("longest_ms") is not None else "")
              for t, r in st.items()]
-    return "; ".join(parts), any(r["stalls"] == 0 for r in st.values())
+    return "; ".join(parts), st.get(DEFAULT_TRANSPORT, {}).get("stalls") == 0
 
 
 def _recorded_row(res: dict) -> tuple[str, bool | None]:
@@ -172,11 +173,11 @@ TARGETS: tuple[Target, ...] = (
     Target("separate processes", "p99 <= 0.5 ms, jitter p99 <= 50 us, stale 0", _separate_row),
     Target("composed + recorder", "p99 <= 0.3 ms", _composed_row),
     Target("separate + recorder, two busy loops", "rate >= 995 Hz, max below the margin", _busy_row),
-    Target("kill -9 across the nodes", "0 stalls over 50 ms (per transport)", _kill_row),
+    Target("kill -9 across the nodes", "0 stalls over 50 ms (fjm run's transport)", _kill_row),
     Target("recorded 4 s runs of each scheme", "0 off the offline one-sample response", _recorded_row),
 )
-"""Issue 10's targets (PD-FLC-FLC at 1 kHz on this 2-core machine; the kill row is met when one
-transport has no stall)."""
+"""Issue 10's targets (PD-FLC-FLC at 1 kHz on this 2-core machine; the kill row is met when
+``fjm run``'s default transport, :data:`~fjm_control.tools.run.DEFAULT_TRANSPORT`, has no stall)."""
 
 
 def targets_table(res: dict) -> list[str]:

@@ -5,9 +5,9 @@ parameter file, records ``/fjm/joint_states`` in this process, stops the
 nodes one at a time with SIGINT (then SIGTERM, then SIGKILL) and prints the metrics of the
 recorded step response (the keys of ``fjm reproduce --json``).
 
-DDS discovery stays on this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
-and on a private ``ROS_DOMAIN_ID`` unless the caller set them; ``--transport``
-chooses Fast DDS's transport (:data:`TRANSPORTS`).
+DDS traffic stays on this machine and on a private ``ROS_DOMAIN_ID`` unless the caller set
+them: UDP on loopback alone unless the caller names a Fast DDS profile; ``--transport`` chooses
+Fast DDS's transport (:data:`TRANSPORTS`).
 """
 
 from __future__ import annotations
@@ -390,9 +390,14 @@ def crashed_nodes(codes: dict[str, int], shm_before: set[str], log=print) -> dic
 
 
 TRANSPORTS = ("udp", "shm")
-"""``--transport``: ``shm`` is Fast DDS's own default under localhost discovery (shared memory
-plus UDP); ``udp`` is UDPv4 on loopback alone, through the profile :data:`UDP_PROFILE`. Without
-the option a node keeps whatever the environment says (docs/hardware.md, section 6)."""
+"""``--transport``: ``udp`` is UDPv4 on loopback alone, through the profile :data:`UDP_PROFILE`;
+``shm`` is Fast DDS's own default under localhost discovery (shared memory plus UDP). Without the
+option a run uses :data:`DEFAULT_TRANSPORT`, unless ``FASTDDS_DEFAULT_PROFILES_FILE`` names a
+profile: then every node keeps the environment's (docs/hardware.md, section 6)."""
+DEFAULT_TRANSPORT = "udp"
+"""The transport of a run whose environment names no Fast DDS profile: over shared memory a
+``kill -9`` of one node stalls the survivors' publishing, the plant's loop too, for up to 0.34 s;
+over UDP it did not, at the same loop latency (docs/performance.md, "Session 13")."""
 PROFILE = "fastdds"
 """``config/fastdds.xml``: Fast DDS's transports with shorter discovery announcements and
 heartbeats; every node of ``fjm run`` gets it unless ``FASTDDS_DEFAULT_PROFILES_FILE`` names
@@ -405,18 +410,18 @@ which is what ``--transport udp`` did before."""
 
 
 def ros_env(transport: str | None = None) -> dict[str, str]:
-    """The environment of every node: localhost discovery, a private domain, fjm's Fast DDS
-    profile and the transport (``transport`` from :data:`TRANSPORTS`; None keeps the caller's
-    discovery range and profile where set)."""
+    """The environment of every node: a private domain and the transport (``transport`` from
+    :data:`TRANSPORTS`; None: :data:`DEFAULT_TRANSPORT`, or the caller's profile and discovery
+    range where ``FASTDDS_DEFAULT_PROFILES_FILE`` names a profile)."""
     env = dict(os.environ)
+    if transport is None and not env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
+        transport = DEFAULT_TRANSPORT
     if transport == "udp":
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(UDP_PROFILE, ".xml"))
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     elif transport == "shm":
         env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(PROFILE, ".xml"))
         env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    if not env.get("FASTDDS_DEFAULT_PROFILES_FILE"):
-        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(config_file(PROFILE, ".xml"))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 100))
     env.setdefault("PYTHONUNBUFFERED", "1")
@@ -563,6 +568,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
               "run": {"mode": "lockstep" if lockstep else "realtime", "samples": int(keep.sum()),
                       "recorded": int(len(stamps)), "window_ns": [start, end], "wall_s": wall,
                       "domain_id": int(env["ROS_DOMAIN_ID"]),
+                      "fastdds_profile": env["FASTDDS_DEFAULT_PROFILES_FILE"],
                       "logs": str(logdir)}}
     if lockstep:
         result["run"]["speed_x_realtime"] = duration / wall
@@ -663,8 +669,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--realtime", action="store_true",
                     help="ask for SCHED_FIFO and locked memory in every node (warns where refused)")
     ap.add_argument("--transport", choices=tuple(TRANSPORTS), default=None,
-                    help="Fast DDS transport: shm (Fast DDS's default: shared memory + UDP) or udp (UDP on "
-                         "loopback only, config/fastdds_udp_loopback.xml); default: the environment's")
+                    help="Fast DDS transport: udp (UDP on loopback only, config/fastdds_udp_loopback.xml) or "
+                         "shm (Fast DDS's default: shared memory + UDP); default: udp, or the profile "
+                         "FASTDDS_DEFAULT_PROFILES_FILE names")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print

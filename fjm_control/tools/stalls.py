@@ -368,7 +368,7 @@ def measure(spec: StallSpec, step: Callable[[float], object] = lambda s: None,
 
 def bench_stalls(kills: int, step: Callable[[float], object] = lambda s: None) -> dict:
     """Every transport of :data:`fjm_control.tools.run.TRANSPORTS` in turn, ``kills`` kills each,
-    shared memory (today's default) first: ``{transport: measure(...)}``."""
+    shared memory first: ``{transport: measure(...)}``."""
     return {t: measure(StallSpec(t, kills), step) for t in sorted(TRANSPORTS, key=lambda t: t != "shm")}
 
 

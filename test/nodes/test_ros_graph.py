@@ -4,6 +4,7 @@ Timing is not asserted here (the machine is shared); the figures are in the benc
 """
 
 import json
+import os
 import subprocess
 
 import numpy as np
@@ -40,6 +41,7 @@ def test_lockstep_run_equals_the_offline_loop(scheme, domain, tmp_path):
     np.testing.assert_allclose(x[1:, 4], ref.u_applied[k[1:] - 1], rtol=0, atol=1e-9)
     assert res["run"]["samples"] == n
     assert res["run"]["delay_margin_ms"] == delay_margin(scheme).ms
+    assert res["run"]["fastdds_profile"] == os.environ["FASTDDS_DEFAULT_PROFILES_FILE"]
 
 
 RATE_HZ = 500.0
@@ -305,18 +307,20 @@ def test_a_bad_parameter_at_start_up_is_refused_with_its_name_and_range(exe, arg
 
 
 def test_the_transport_choice_reaches_the_nodes_environment_and_nothing_else(monkeypatch):
-    """udp: the loopback profile, with the discovery range under which rmw_fastrtps keeps it
-    (under LOCALHOST it installs its own shared memory and UDP whatever the profile says);
-    otherwise fjm's profile unless the caller named one."""
+    """udp (also the default): the loopback profile, with the discovery range under which
+    rmw_fastrtps keeps it (under LOCALHOST it installs its own shared memory and UDP whatever the
+    profile says); without the option a profile the caller named is kept, with its range."""
     monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
-    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE", raising=False)
-    assert fjm_run.ros_env()["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds.xml")
-    assert fjm_run.ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     udp = fjm_run.ros_env("udp")
     assert udp["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds_udp_loopback.xml")
     assert udp["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
+    assert fjm_run.ros_env() == udp
     monkeypatch.setenv("FASTDDS_DEFAULT_PROFILES_FILE", "/site/profile.xml")
     assert fjm_run.ros_env()["FASTDDS_DEFAULT_PROFILES_FILE"] == "/site/profile.xml"
+    assert fjm_run.ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    assert fjm_run.ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     shm = fjm_run.ros_env("shm")
     assert shm["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds.xml")
     assert shm["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"

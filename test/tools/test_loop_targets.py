@@ -79,7 +79,8 @@ def test_each_target_is_met_or_not_by_its_own_thresholds():
     bad = {"variants": {"separate_bag": variant(missing=1), "separate": variant(jit=60.0),
                         "composed_bag": variant(p99=301.0),
                         "separate_bag_busy": variant(mx=margin_us + 1.0)},
-           "stalls": {"shm": {"kills": 20, "stalls": 1, "longest_ms": 60.0}},
+           "stalls": {"shm": {"kills": 20, "stalls": 0, "longest_ms": 30.0},
+                      "udp": {"kills": 20, "stalls": 1, "longest_ms": 60.0}},
            "recorded": {s: {"runs": [{}], "off": int(s == SCHEMES[1])} for s in SCHEMES}}
     assert set(rows(bad).values()) == {"NO"}
     late = {"variants": {"separate_bag": variant(late=601)}}
