@@ -1,7 +1,8 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  fjm's Fast DDS profile (docs/hardware.md, section 6). fjm run applies it to every node unless
-  FASTDDS_DEFAULT_PROFILES_FILE is already set; for ros2 run or ros2 launch export
+  fjm's Fast DDS profile (docs/hardware.md, section 6) over Fast DDS's own transports. fjm run
+  applies it with transport shm (its default, udp, applies fastdds_udp_loopback.xml); for ros2 run
+  or ros2 launch export
     FASTDDS_DEFAULT_PROFILES_FILE=<share>/fjm_control/config/fastdds.xml
   It changes two timings of Fast DDS's defaults and no transport:
   * discovery: a participant announces itself 10 times 0.1 s apart after it starts (default 5),

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  Fast DDS profile of the udp transport of fjm run (docs/performance.md, "Transports"): every
+  Fast DDS profile of the udp transport of fjm run, its default (docs/hardware.md, section 6): every
   participant talks UDPv4 on 127.0.0.1 only, with no shared-memory transport, and discovers
   its peers by unicast on loopback (participant ids 0-31). Apply it to any node with
     FASTDDS_DEFAULT_PROFILES_FILE=<this file> ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT

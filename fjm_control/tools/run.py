@@ -400,8 +400,7 @@ DEFAULT_TRANSPORT = "udp"
 over UDP it did not, at the same loop latency (docs/performance.md, "Session 13")."""
 PROFILE = "fastdds"
 """``config/fastdds.xml``: Fast DDS's transports with shorter discovery announcements and
-heartbeats; every node of ``fjm run`` gets it unless ``FASTDDS_DEFAULT_PROFILES_FILE`` names
-another (``--transport shm`` applies it regardless)."""
+heartbeats; the nodes of ``fjm run --transport shm`` get it."""
 UDP_PROFILE = "fastdds_udp_loopback"
 """``config/fastdds_udp_loopback.xml``: :data:`PROFILE`'s timing on UDPv4 over loopback alone. It
 needs ``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``: under ``LOCALHOST`` rmw_fastrtps replaces
