@@ -18,7 +18,7 @@ from typing import Callable
 
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
-from fjm_control.tools.run import DEFAULT_TRANSPORT
+from fjm_control.tools.run import DEFAULT_TRANSPORT, RunSpec
 
 GRAPH_SCHEME = "pd_flc_flc"
 """The scheme of the bench's live graph and of the targets."""
@@ -37,8 +37,6 @@ def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[], obje
     """Part (h): per scheme, ``n`` recorded real-time runs judged against the offline one-sample
     response; ``step()`` after each run. ``run_graph`` is :func:`fjm_control.tools.run.run`
     unless given (the tests give a stand-in)."""
-    from fjm_control.tools.run import RunSpec
-
     if run_graph is None:
         from fjm_control.tools.run import run as run_graph
     out: dict[str, dict] = {}
