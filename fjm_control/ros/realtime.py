@@ -2,9 +2,12 @@
 
 ``fjm run --realtime`` passes the request to every node it starts through the
 environment (:data:`ENV`), so the entry points stay plain ``ros2 run``
-executables; a user starting a node by hand sets the same variable. Whatever
-the operating system refuses is reported as a warning and the node runs on
-without it.
+executables; a user starting a node by hand sets the same variable. The
+scheduling request is applied before ``rclpy.init``: the threads the middleware
+starts then (Fast DDS's ``dds.shm.*``, ``dds.udp.*``, ``dds.ev.*``, ...) inherit
+the policy and priority, so no part of a sample's delivery waits behind
+normal-priority work. Whatever the operating system refuses is reported as a
+warning and the node runs on without it.
 """
 
 from __future__ import annotations
@@ -49,17 +52,29 @@ class Request:
         return cls(prio, cpu_list)
 
 
+def threads() -> list[int]:
+    """The thread ids of this process (Linux ``/proc/self/task``; elsewhere the calling thread, 0)."""
+    try:
+        return sorted(int(t) for t in os.listdir("/proc/self/task"))
+    except OSError:
+        return [0]
+
+
 def apply(req: Request) -> list[str]:
-    """Apply ``req`` to this process; the list says what was refused (empty: all granted)."""
+    """Apply ``req`` to every thread of this process (threads started later inherit it from their
+    creator); the list says what was refused (empty: all granted)."""
     refused: list[str] = []
+    tids = threads()
     if req.cpus:
         try:
-            os.sched_setaffinity(0, set(req.cpus))
+            for tid in tids:
+                os.sched_setaffinity(tid, set(req.cpus))
         except (OSError, ValueError) as exc:
             refused.append(f"CPU affinity {list(req.cpus)}: {exc}")
     if req.priority:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(req.priority))
+            for tid in tids:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(req.priority))
         except (OSError, AttributeError) as exc:
             refused.append(f"SCHED_FIFO priority {req.priority}: {exc} (needs CAP_SYS_NICE or an rtprio limit)")
         if req.lock_memory:
@@ -69,21 +84,47 @@ def apply(req: Request) -> list[str]:
     return refused
 
 
+GC_MODES = ("freeze", "off")
+
+
+def parse_gc(text: str | None) -> str | None:
+    """:data:`GC_ENV`'s text as a mode of :data:`GC_MODES` (None: leave the collector alone)."""
+    if text is None or text == "":
+        return None
+    if text not in GC_MODES:
+        raise ValueError(f"{GC_ENV}={text!r}: expected freeze or off")
+    return text
+
+
+def permitted(priority: int) -> str | None:
+    """None when this process may run threads at SCHED_FIFO ``priority``; otherwise why not.
+
+    Tried on the calling thread and put back at once (going back to its own policy is always
+    allowed), so whatever refuses it (no CAP_SYS_NICE and a low ``RLIMIT_RTPRIO``, a container
+    without real-time runtime) is what the nodes would meet."""
+    if not hasattr(os, "SCHED_FIFO"):
+        return "this system has no SCHED_FIFO"
+    try:
+        policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as exc:
+        return f"SCHED_FIFO priority {priority}: {exc.strerror} (needs CAP_SYS_NICE or an rtprio limit)"
+    os.sched_setscheduler(0, policy, param)
+    return None
+
+
 def apply_gc(mode: str | None) -> None:
     """``freeze``: start-up objects leave the collector; ``off``: no cyclic collection at all."""
-    if mode is None or mode == "":
+    mode = parse_gc(mode)
+    if mode is None:
         return
+    gc.collect()
     if mode == "freeze":
-        gc.collect()
         gc.freeze()
-    elif mode == "off":
-        gc.collect()
-        gc.disable()
     else:
-        raise ValueError(f"{GC_ENV}={mode!r}: expected freeze or off")
+        gc.disable()
 
 
-def from_environment() -> list[str]:
-    """Apply :data:`ENV` and :data:`GC_ENV` if set; the refusals, as warnings to log."""
-    apply_gc(os.environ.get(GC_ENV))
-    return apply(Request.parse(os.environ.get(ENV)))
+def from_environment() -> tuple[Request, str | None]:
+    """:data:`ENV` and :data:`GC_ENV` parsed; ValueError naming the variable on bad text."""
+    return Request.parse(os.environ.get(ENV)), parse_gc(os.environ.get(GC_ENV))

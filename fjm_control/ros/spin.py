@@ -199,14 +199,14 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
 
 
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: str) -> int:
-    """Init rclpy with ``args``, stop on SIGINT/SIGTERM (also one received before, see
-    :mod:`fjm_control.ros.entry`), build the nodes, apply the real-time request of the environment,
-    log ``ready`` from each (a client's proof that the process has matched it, see
+    """Apply the real-time request of the environment (before ``rclpy.init``, so the
+    middleware's threads inherit it), init rclpy with ``args``, stop on SIGINT/SIGTERM (also one
+    received before, see :mod:`fjm_control.ros.entry`), build the nodes, apply the GC mode, log ``ready`` from each (a client's proof that the process has matched it, see
     :mod:`fjm_control.ros.first_call`), spin them together until a signal or a node is
     ``finished``, then destroy them and shut down, within :func:`bounded_teardown`.
 
-    Returns 0, or 2 when a parameter file cannot be read, the ROS arguments cannot be parsed or
-    a node refuses its parameters (``prog: message`` on stderr). Overrides that name no parameter
+    Returns 0, or 2 when a parameter file cannot be read, the real-time variables or the ROS
+    arguments cannot be parsed or a node refuses its parameters (``prog: message`` on stderr). Overrides that name no parameter
     of a node are logged as a warning."""
     for path in params_files(args):
         try:
@@ -215,6 +215,12 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
         except OSError as exc:
             print(f"{prog}: cannot read parameter file {path}: {exc.strerror}", file=sys.stderr)
             return 2
+    try:
+        request, gc_mode = realtime.from_environment()
+    except ValueError as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return 2
+    refusals = realtime.apply(request)
     try:
         rclpy.init(args=args)
     except RCLError as exc:
@@ -236,8 +242,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
         for node in nodes:
             warn_unknown_overrides(node)
             node.get_logger().info("ready")
-        for refused in realtime.from_environment():
+        for refused in refusals:
             nodes[0].get_logger().warning(f"real-time request refused: {refused}")
+        realtime.apply_gc(gc_mode)
         spin_nodes(nodes, stop)
     finally:
         with bounded_teardown():

@@ -127,17 +127,15 @@ class Settings:
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
-                graph_s=60.0, scale_s=10.0, variants=("separate", "separate_bag", "separate_bag_niced",
-                                                      "separate_bag_busy", "separate_bag_busy_niced",
+                graph_s=60.0, scale_s=10.0, variants=("separate", "separate_normal", "separate_bag",
+                                                      "separate_bag_normal", "separate_bag_gc_normal",
+                                                      "separate_bag_busy", "separate_bag_busy_normal",
                                                       "separate_aligned", "separate_shm",
                                                       "separate_best_effort", "separate_bag_best_effort",
                                                       "separate_timer_clock", "separate_bag_timer_clock",
                                                       "separate_ten_deep", "separate_bag_ten_deep",
-                                                      "separate_realtime",
-                                                      "separate_gc_freeze",
-                                                      "separate_realtime_gc_freeze",
-                                                      "separate_realtime_pinned", "composed",
-                                                      "composed_bag", "composed_realtime"), stall_kills=20)
+                                                      "separate_pinned", "composed", "composed_normal",
+                                                      "composed_bag", "composed_bag_normal"), stall_kills=20)
 QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
                  graph_s=3.0, scale_s=2.0, variants=("separate", "separate_bag", "composed"), stall_kills=4,
                  link_s=2.0, link_delays_ms=(4.0,), recorded_runs=1, hops_s=3.0)
@@ -163,27 +161,32 @@ TEN_DEEP = _reader_qos("depth", 10)
 (``LOOP_READER_QOS``): a reader that fell behind takes the oldest of its backlog."""
 VARIANTS: dict[str, dict] = {
     "separate": {},
+    "separate_normal": {"realtime": False},
     "separate_bag": {"bag": True},
+    "separate_bag_normal": {"bag": True, "realtime": False},
+    "separate_bag_gc_normal": {"bag": True, "gc_mode": "normal"},
     "separate_bag_busy": {"bag": True, "busy": 2},
-    "separate_bag_niced": {"bag": True, "recorder_niceness": 10},
-    "separate_bag_busy_niced": {"bag": True, "busy": 2, "recorder_niceness": 10},
+    "separate_bag_busy_normal": {"bag": True, "busy": 2, "realtime": False},
+    "separate_bag_busy_shm": {"bag": True, "busy": 2, "transport": "shm"},
+    "separate_bag_niced_normal": {"bag": True, "recorder_niceness": 10, "realtime": False},
     "separate_timer_clock": {"params": {"plant_sim": {"sample_clock": "timer"}}},
     "separate_bag_timer_clock": {"bag": True, "params": {"plant_sim": {"sample_clock": "timer"}}},
     "separate_aligned": {"params": {"mixer": {"policy": "aligned"}}},
-    "separate_realtime": {"realtime": True},
-    "separate_gc_freeze": {"gc_mode": "freeze"},
-    "separate_realtime_gc_freeze": {"realtime": True, "gc_mode": "freeze"},
-    "separate_realtime_pinned": {"realtime": True, "pin": True},
+    "separate_pinned": {"pin": True},
     "separate_shm": {"transport": "shm"},
     "separate_best_effort": {"params": BEST_EFFORT},
     "separate_bag_best_effort": {"bag": True, "params": BEST_EFFORT},
     "separate_ten_deep": {"params": TEN_DEEP},
     "separate_bag_ten_deep": {"bag": True, "params": TEN_DEEP},
     "composed": {"composed": True},
-    "composed_realtime": {"composed": True, "realtime": True},
+    "composed_normal": {"composed": True, "realtime": False},
     "composed_bag": {"composed": True, "bag": True},
+    "composed_bag_normal": {"composed": True, "bag": True, "realtime": False},
 }
-"""Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields)."""
+"""Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields).
+Each runs with ``fjm run``'s defaults but for its fields: SCHED_FIFO where permitted and the GC
+frozen after start-up; ``*_normal`` is the same at normal priority (``--no-realtime``, the
+default before session 15), ``*_gc_normal`` SCHED_FIFO with the collector left as it is."""
 RATES_HZ = (1000.0, 2000.0, 5000.0)
 IDLE_READERS = (1, 2, 4)
 

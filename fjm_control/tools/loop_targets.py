@@ -110,41 +110,53 @@ def _bag_ok(g: dict) -> bool:
     return (g.get("bag") or {}).get("joint_states_missing") == 0
 
 
-def _recorder_row(res: dict) -> tuple[str, bool | None]:
-    g = _variant(res, "separate_bag")
-    if g is None:
-        return "-", None
-    m = _margin_us()
-    text = (f"{g['rate_hz']:.1f} Hz, p99 {_lat(g, 'p99'):.0f} us, max {_lat(g, 'max'):.0f} us, late "
+def _recorder_text(g: dict) -> str:
+    return (f"{g['rate_hz']:.1f} Hz, p99 {_lat(g, 'p99'):.0f} us, max {_lat(g, 'max'):.0f} us, late "
             f"{_late_pct(g):.1f} %, stale {g['stale_samples']}, bag {'complete' if _bag_ok(g) else 'SHORT'}")
-    met = (g["rate_hz"] >= 999.0 and _lat(g, "p99") <= 1000.0 and _lat(g, "max") < m and _late_pct(g) <= 1.0
-           and g["stale_samples"] == 0 and _bag_ok(g))
-    return text, met
 
 
-def _separate_row(res: dict) -> tuple[str, bool | None]:
-    g = _variant(res, "separate")
-    if g is None:
-        return "-", None
+def _recorder_met(g: dict) -> bool:
+    return (g["rate_hz"] >= 999.0 and _lat(g, "p99") <= 1000.0 and _lat(g, "max") < _margin_us()
+            and _late_pct(g) <= 1.0 and g["stale_samples"] == 0 and _bag_ok(g))
+
+
+def _separate_text(g: dict) -> str:
     jit = (g.get("jitter_us") or {}).get("p99", float("nan"))
-    text = f"p99 {_lat(g, 'p99'):.0f} us, jitter p99 {jit:.0f} us, stale {g['stale_samples']}"
-    return text, _lat(g, "p99") <= 500.0 and jit <= 50.0 and g["stale_samples"] == 0
+    return f"p99 {_lat(g, 'p99'):.0f} us, jitter p99 {jit:.0f} us, stale {g['stale_samples']}"
 
 
-def _composed_row(res: dict) -> tuple[str, bool | None]:
-    g = _variant(res, "composed_bag")
-    if g is None:
-        return "-", None
-    return f"p99 {_lat(g, 'p99'):.0f} us", _lat(g, "p99") <= 300.0
+def _separate_met(g: dict) -> bool:
+    jit = (g.get("jitter_us") or {}).get("p99", float("nan"))
+    return _lat(g, "p99") <= 500.0 and jit <= 50.0 and g["stale_samples"] == 0
 
 
-def _busy_row(res: dict) -> tuple[str, bool | None]:
-    g = _variant(res, "separate_bag_busy")
-    if g is None:
-        return "-", None
-    m = _margin_us()
-    return (f"{g['rate_hz']:.1f} Hz, max {_lat(g, 'max'):.0f} us (margin {m:.0f})",
-            g["rate_hz"] >= 995.0 and _lat(g, "max") < m)
+def _composed_text(g: dict) -> str:
+    return f"p99 {_lat(g, 'p99'):.0f} us"
+
+
+def _composed_met(g: dict) -> bool:
+    return _lat(g, "p99") <= 300.0
+
+
+def _busy_text(g: dict) -> str:
+    return f"{g['rate_hz']:.1f} Hz, max {_lat(g, 'max'):.0f} us (margin {_margin_us():.0f})"
+
+
+def _busy_met(g: dict) -> bool:
+    return g["rate_hz"] >= 995.0 and _lat(g, "max") < _margin_us()
+
+
+def _graph_row(variant: str, text: Callable[[dict], str], met: Callable[[dict], bool]):
+    """A row judged on ``variant`` (``fjm run``'s defaults), with ``<variant>_normal`` (the same at
+    normal priority, the settings before session 15) beside it when the run measured it."""
+    def measure(res: dict) -> tuple[str, bool | None]:
+        g = _variant(res, variant)
+        if g is None:
+            return "-", None
+        before = _variant(res, variant + "_normal")
+        beside = f" (normal priority: {text(before)})" if before is not None else ""
+        return text(g) + beside, met(g)
+    return measure
 
 
 def _kill_row(res: dict) -> tuple[str, bool | None]:
@@ -167,10 +179,13 @@ def _recorded_row(res: dict) -> tuple[str, bool | None]:
 
 TARGETS: tuple[Target, ...] = (
     Target("separate processes + recorder",
-           "rate >= 999 Hz, p99 <= 1 ms, max below the margin, late <= 1 %, stale 0, bag complete", _recorder_row),
-    Target("separate processes", "p99 <= 0.5 ms, jitter p99 <= 50 us, stale 0", _separate_row),
-    Target("composed + recorder", "p99 <= 0.3 ms", _composed_row),
-    Target("separate + recorder, two busy loops", "rate >= 995 Hz, max below the margin", _busy_row),
+           "rate >= 999 Hz, p99 <= 1 ms, max below the margin, late <= 1 %, stale 0, bag complete",
+           _graph_row("separate_bag", _recorder_text, _recorder_met)),
+    Target("separate processes", "p99 <= 0.5 ms, jitter p99 <= 50 us, stale 0",
+           _graph_row("separate", _separate_text, _separate_met)),
+    Target("composed + recorder", "p99 <= 0.3 ms", _graph_row("composed_bag", _composed_text, _composed_met)),
+    Target("separate + recorder, two busy loops", "rate >= 995 Hz, max below the margin",
+           _graph_row("separate_bag_busy", _busy_text, _busy_met)),
     Target("kill -9 across the nodes", "0 stalls over 50 ms (fjm run's transport)", _kill_row),
     Target("recorded 4 s runs of each scheme", "0 off the offline one-sample response", _recorded_row),
 )

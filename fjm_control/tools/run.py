@@ -38,7 +38,7 @@ from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.stacks import save_native_stacks
 from fjm_control.ros.entry import STACKS_SIGNAL, stop_signals_held
 from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S, TEARDOWN_SPIN
-from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV
+from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV, permitted as realtime_permitted
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
 """The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
@@ -117,9 +117,11 @@ class RunSpec:
     ``composed`` runs the scheme's nodes in one process (the ``composed`` entry point);
     ``idle_readers`` adds that many processes that only subscribe to the joint states;
     ``extra_params`` are parameter files applied over the scheme's (later ones win);
-    ``realtime`` asks for SCHED_FIFO and locked memory in every node (``rt_priority`` of
-    :data:`fjm_control.core.graph.EXECUTABLES`), ``gc_mode`` (``freeze``/``off``) sets their garbage
-    collector (``fjm_control/ros/realtime.py``); ``pin`` (with ``realtime``) puts the plant alone on
+    ``realtime``: SCHED_FIFO and locked memory in every node (``rt_priority`` of
+    :data:`fjm_control.core.graph.EXECUTABLES`); None (the default) is :func:`realtime_choice`'s:
+    on for a real-time run where the system permits it. ``gc_mode`` (:data:`GC_MODES`) sets
+    their garbage collector (``fjm_control/ros/realtime.py``; None: ``freeze`` with ``realtime``,
+    else ``normal``, untouched); ``pin`` (with ``realtime``) puts the plant alone on
     the last CPU and every other node on the rest; ``plant="external"`` starts no plant: the
     controllers run against whatever already publishes the joint states (``fjm_driver`` on a rig, a
     third-party driver); ``transport``: see :data:`TRANSPORTS`; ``recorder_niceness`` sets the
@@ -136,7 +138,7 @@ class RunSpec:
     composed: bool = False
     idle_readers: int = 0
     extra_params: tuple[pathlib.Path, ...] = ()
-    realtime: bool = False
+    realtime: bool | None = None
     gc_mode: str | None = None
     plant: str = "plant_sim"
     pin: bool = False
@@ -165,6 +167,8 @@ class RunSpec:
             raise ValueError(f"bag {self.bag} exists already; a bag is never overwritten")
         if self.storage not in ("mcap", "sqlite3"):
             raise ValueError(f"storage must be mcap or sqlite3, got {self.storage!r}")
+        if self.gc_mode is not None and self.gc_mode not in GC_MODES:
+            raise ValueError(f"gc_mode must be one of {', '.join(GC_MODES)}, got {self.gc_mode!r}")
         if self.transport is not None and self.transport not in TRANSPORTS:
             raise ValueError(f"transport must be one of {', '.join(TRANSPORTS)}, got {self.transport!r}")
         if self.recorder_niceness is not None and not (type(self.recorder_niceness) is int
@@ -389,6 +393,8 @@ def crashed_nodes(codes: dict[str, int], shm_before: set[str], log=print) -> dic
     return {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130, TEARDOWN_CUT)}
 
 
+GC_MODES = ("freeze", "off", "normal")
+"""``RunSpec.gc_mode``: the nodes' :data:`~fjm_control.ros.realtime.GC_ENV` (``normal``: unset)."""
 TRANSPORTS = ("udp", "shm")
 """``--transport``: ``udp`` is UDPv4 on loopback alone, through the profile :data:`UDP_PROFILE`;
 ``shm`` is Fast DDS's own default under localhost discovery (shared memory plus UDP). Without the
@@ -448,6 +454,26 @@ class ShortRun(RuntimeError):
         super().__init__(f"recorded only {samples} samples{why}; logs in {logdir}")
 
 
+RT_PROBE_PRIORITY = max(e.rt_priority for e in EXECUTABLES.values())
+"""The priority :func:`realtime_choice` asks the system for: the highest a node gets."""
+
+
+def realtime_choice(asked: bool | None, lockstep: bool, permitted=realtime_permitted) -> tuple[bool, str]:
+    """Whether a run's nodes get SCHED_FIFO, and why. ``asked`` (``--realtime``/``--no-realtime``)
+    decides when given; by default a real-time run gets it where ``permitted(priority)`` (None or
+    the reason it is refused) allows it, and a lock-step run (on sim time) does not. A node's
+    scheduling is set before its middleware starts, so Fast DDS's threads inherit it
+    (:mod:`fjm_control.ros.realtime`)."""
+    if asked is not None:
+        return asked, "--realtime" if asked else "--no-realtime"
+    if lockstep:
+        return False, "lock-step (sim time)"
+    refused = permitted(RT_PROBE_PRIORITY)
+    if refused is not None:
+        return False, f"not permitted here: {refused}"
+    return True, "default (permitted here)"
+
+
 def run(spec: RunSpec, log=print, progress=None) -> dict:
     """Run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log`` takes
     the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so far."""
@@ -463,6 +489,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     procs: dict[str, subprocess.Popen] = {}
     shm_before = shm_entries()
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
+    rt_on, rt_why = realtime_choice(spec.realtime, lockstep)
+    gc_mode = spec.gc_mode if spec.gc_mode is not None else ("freeze" if rt_on else "normal")
     n_expected = int(round(duration * rate)) + 1
 
     warm: dict[str, object] = {}
@@ -486,21 +514,21 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
             penv = dict(env)
-            if spec.realtime and not name.startswith("idle_reader"):
+            if rt_on and not name.startswith("idle_reader"):
                 penv[REALTIME_ENV] = str(EXECUTABLES[name].rt_priority)
                 ncpu = os.cpu_count() or 1
                 if spec.pin and ncpu > 1:
                     cpus = [ncpu - 1] if name == "plant_sim" else list(range(ncpu - 1))
                     penv[REALTIME_ENV] += ":" + ",".join(map(str, cpus))
-            if spec.gc_mode is not None:
-                penv[GC_ENV] = spec.gc_mode
+            if gc_mode != "normal":
+                penv[GC_ENV] = gc_mode
             # Entry points take SIGINT/SIGTERM once they can (fjm_control/ros/entry.py); the idle
             # readers are plain modules.
             with stop_signals_held() if name in EXECUTABLES else contextlib.nullcontext():
                 procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
                                                start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
-            f"nodes {', '.join(procs)}; logs in {logdir}")
+            f"nodes {', '.join(procs)}; SCHED_FIFO {'on' if rt_on else 'off'} ({rt_why}); logs in {logdir}")
 
     def done(r: Recording) -> bool:
         if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed")):
@@ -568,6 +596,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                       "recorded": int(len(stamps)), "window_ns": [start, end], "wall_s": wall,
                       "domain_id": int(env["ROS_DOMAIN_ID"]),
                       "fastdds_profile": env["FASTDDS_DEFAULT_PROFILES_FILE"],
+                      "realtime": {"on": rt_on, "why": rt_why, "gc": gc_mode},
                       "logs": str(logdir)}}
     if lockstep:
         result["run"]["speed_x_realtime"] = duration / wall
@@ -665,8 +694,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="run the scheme's nodes in one process on one executor")
     ap.add_argument("--plant", choices=PLANTS, default="plant_sim",
                     help="external: start no plant, control whatever publishes /fjm/joint_states")
-    ap.add_argument("--realtime", action="store_true",
-                    help="ask for SCHED_FIFO and locked memory in every node (warns where refused)")
+    ap.add_argument("--realtime", action=argparse.BooleanOptionalAction, default=None,
+                    help="SCHED_FIFO and locked memory in every node, set before the middleware starts "
+                         "(a node warns where refused); default: on for a real-time run where permitted")
     ap.add_argument("--transport", choices=tuple(TRANSPORTS), default=None,
                     help="Fast DDS transport: udp (UDP on loopback only, config/fastdds_udp_loopback.xml) or "
                          "shm (Fast DDS's default: shared memory + UDP); default: udp, or the profile "

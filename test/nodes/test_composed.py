@@ -1,13 +1,10 @@
-"""``composed`` (a scheme in one process) and the real-time settings every node applies."""
+"""``composed``: a scheme in one process."""
 
 from __future__ import annotations
-
-import os
 
 import numpy as np
 import pytest
 
-from fjm_control.ros import realtime
 from fjm_control.tools import run as fjm_run
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import simulate
@@ -30,45 +27,10 @@ def test_composed_lockstep_equals_the_offline_loop(scheme, tmp_path, monkeypatch
     assert np.abs(rec["data"][:, 0] - ref.theta[k]).max() == 0.0
     assert np.abs(rec["data"][:, 1] - ref.alpha[k]).max() == 0.0
     assert set(res["run"]["cpu_pct"]) <= {"composed"}
+    assert res["run"]["realtime"] == {"on": False, "why": "lock-step (sim time)", "gc": "normal"}
 
 
 def test_composed_refuses_unknown_nodes():
     from fjm_control.nodes.composed import main
 
     assert main(["composed", "--nodes", "plant_sim,teleport"]) == 2
-
-
-@pytest.mark.parametrize("text,want", [
-    (None, realtime.Request()), ("", realtime.Request()), ("0", realtime.Request()),
-    ("50", realtime.Request(50)), ("60:1", realtime.Request(60, (1,))), ("10:0,1", realtime.Request(10, (0, 1))),
-])
-def test_realtime_request_parses(text, want):
-    assert realtime.Request.parse(text) == want
-
-
-@pytest.mark.parametrize("text", ["fast", "0x10", "100", "-3", "50:a", "50:-1"])
-def test_realtime_request_refuses_bad_text_naming_the_variable(text):
-    with pytest.raises(ValueError, match=realtime.ENV):
-        realtime.Request.parse(text)
-
-
-def test_refused_requests_are_reported_not_raised(monkeypatch):
-    def deny(*a, **k):
-        raise PermissionError(1, "Operation not permitted")
-
-    monkeypatch.setattr(os, "sched_setscheduler", deny)
-    monkeypatch.setattr(os, "sched_setaffinity", deny)
-    refused = realtime.apply(realtime.Request(50, (0,), lock_memory=False))
-    assert len(refused) == 2 and "SCHED_FIFO" in refused[1] and "affinity" in refused[0]
-
-
-def test_gc_modes(monkeypatch):
-    import gc
-
-    with pytest.raises(ValueError, match=realtime.GC_ENV):
-        realtime.apply_gc("sometimes")
-    realtime.apply_gc("off")
-    try:
-        assert not gc.isenabled()
-    finally:
-        gc.enable()

@@ -87,6 +87,17 @@ def test_each_target_is_met_or_not_by_its_own_thresholds():
     assert rows(late)["separate processes + recorder"] == "NO"
 
 
+def test_a_row_is_judged_on_the_default_settings_with_normal_priority_beside():
+    res = {"variants": {"separate_bag": variant(), "separate_bag_normal": variant(p99=1200.0, missing=1)}}
+    line = next(x for x in targets_table(res) if "separate processes + recorder" in x)
+    assert line[41:45].strip() == "yes"
+    assert "p99 800 us" in line.split("(normal priority:")[0]
+    assert "(normal priority: " in line and "p99 1200 us" in line.split("(normal priority:")[1]
+    assert "bag SHORT" in line.split("(normal priority:")[1]
+    assert "(normal priority" not in next(x for x in targets_table({"variants": {"separate": variant()}})
+                                           if x[2:40].strip() == "separate processes")
+
+
 def test_the_bench_parts_are_chosen_by_name_and_a_bad_choice_is_refused(capsys):
     with pytest.raises(SystemExit):
         bench.main(["--only", "graph,nothing"])

@@ -23,6 +23,7 @@ def test_the_spec_resolves_the_schemes_parameter_file():
     ({"plant": "external", "lockstep": True}, "--lockstep needs the simulator"),
     ({"storage": "zip"}, "storage must be mcap or sqlite3, got 'zip'"),
     ({"transport": "tcp"}, "transport must be one of udp, shm, got 'tcp'"),
+    ({"gc_mode": "never"}, "gc_mode must be one of freeze, off, normal, got 'never'"),
     ({"rate_hz": 0.5}, r"rate must be in \[1, 20000\] Hz, got 0.5"),
     ({"recorder_niceness": 20}, r"recorder niceness must be an integer in \[0, 19\], got 20"),
     ({"recorder_niceness": 1.5}, r"recorder niceness must be an integer in \[0, 19\], got 1.5"),

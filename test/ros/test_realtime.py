@@ -1,0 +1,147 @@
+"""The real-time settings of a node: parsed from the environment, applied to every thread before
+the middleware starts, refusals reported; and ``fjm run``'s choice of them."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from fjm_control.ros import realtime, spin
+from fjm_control.tools.run import RT_PROBE_PRIORITY, realtime_choice
+
+
+@pytest.mark.parametrize("text,want", [
+    (None, realtime.Request()), ("", realtime.Request()), ("0", realtime.Request()),
+    ("50", realtime.Request(50)), ("60:1", realtime.Request(60, (1,))), ("10:0,1", realtime.Request(10, (0, 1))),
+])
+def test_realtime_request_parses(text, want):
+    assert realtime.Request.parse(text) == want
+
+
+@pytest.mark.parametrize("text", ["fast", "0x10", "100", "-3", "50:a", "50:-1"])
+def test_realtime_request_refuses_bad_text_naming_the_variable(text):
+    with pytest.raises(ValueError, match=realtime.ENV):
+        realtime.Request.parse(text)
+
+
+def test_refused_requests_are_reported_not_raised(monkeypatch):
+    def deny(*a, **k):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", deny)
+    monkeypatch.setattr(os, "sched_setaffinity", deny)
+    refused = realtime.apply(realtime.Request(50, (0,), lock_memory=False))
+    assert len(refused) == 2 and "SCHED_FIFO" in refused[1] and "affinity" in refused[0]
+
+
+def test_gc_modes(monkeypatch):
+    import gc
+
+    with pytest.raises(ValueError, match=realtime.GC_ENV):
+        realtime.apply_gc("sometimes")
+    realtime.apply_gc("off")
+    try:
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
+
+
+def test_a_request_reaches_every_thread_of_the_process(monkeypatch):
+    calls = []
+    monkeypatch.setattr(realtime, "threads", lambda: [11, 12, 13])
+    monkeypatch.setattr(os, "sched_setscheduler", lambda tid, pol, param: calls.append(("fifo", tid)))
+    monkeypatch.setattr(os, "sched_setaffinity", lambda tid, cpus: calls.append(("cpus", tid)))
+    assert realtime.apply(realtime.Request(50, (1,), lock_memory=False)) == []
+    assert calls == [("cpus", 11), ("cpus", 12), ("cpus", 13), ("fifo", 11), ("fifo", 12), ("fifo", 13)]
+
+
+def test_this_process_threads_are_listed():
+    assert os.getpid() in realtime.threads()
+
+
+def test_permission_is_tried_and_put_back_or_refused_with_the_reason(monkeypatch):
+    calls = []
+    monkeypatch.setattr(os, "sched_getscheduler", lambda pid: os.SCHED_OTHER)
+    monkeypatch.setattr(os, "sched_getparam", lambda pid: os.sched_param(0))
+    monkeypatch.setattr(os, "sched_setscheduler", lambda pid, pol, param: calls.append((pol, param.sched_priority)))
+    assert realtime.permitted(60) is None
+    assert calls == [(os.SCHED_FIFO, 60), (os.SCHED_OTHER, 0)]
+
+    def deny(*a):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", deny)
+    assert realtime.permitted(60) == ("SCHED_FIFO priority 60: Operation not permitted "
+                                      "(needs CAP_SYS_NICE or an rtprio limit)")
+
+
+@pytest.mark.parametrize("asked, lockstep, refused, want", [
+    (None, False, None, (True, "default (permitted here)")),
+    (None, False, "EPERM", (False, "not permitted here: EPERM")),
+    (None, True, None, (False, "lock-step (sim time)")),
+    (True, True, "EPERM", (True, "--realtime")),
+    (False, False, None, (False, "--no-realtime")),
+])
+def test_fjm_run_asks_for_sched_fifo_by_default_in_real_time_where_permitted(asked, lockstep, refused, want):
+    probed = []
+    assert realtime_choice(asked, lockstep, lambda prio: probed.append(prio) or refused) == want
+    assert probed == ([RT_PROBE_PRIORITY] if asked is None and not lockstep else [])
+
+
+def test_the_request_is_applied_before_the_middleware_starts(monkeypatch):
+    order = []
+    monkeypatch.setenv(realtime.ENV, "50")
+    monkeypatch.setattr(realtime, "apply", lambda req: order.append(("apply", req.priority)) or [])
+
+    def init(args):
+        order.append(("init",))
+        raise spin.RCLError("stop here")
+
+    monkeypatch.setattr(spin.rclpy, "init", init)
+    assert spin.run_nodes([], ["x"], "x") == 2
+    assert order == [("apply", 50), ("init",)]
+
+
+@pytest.mark.parametrize("var, text", [(realtime.ENV, "fast"), (realtime.GC_ENV, "sometimes")])
+def test_bad_real_time_variables_exit_2_naming_the_variable_before_the_middleware_starts(monkeypatch, capsys,
+                                                                                       var, text):
+    monkeypatch.setenv(var, text)
+    monkeypatch.setattr(spin.rclpy, "init", lambda args: pytest.fail("rclpy.init called"))
+    assert spin.run_nodes([], ["x"], "prog") == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"prog: {var}={text!r}") and "Traceback" not in err
+
+
+def _policies(pid: int) -> dict[str, set[tuple[int, int]]]:
+    """Thread name -> {(policy, rt priority)} of process ``pid``, from /proc (stat fields 40, 41)."""
+    out: dict[str, set[tuple[int, int]]] = {}
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{pid}/task/{tid}/comm") as f:
+                name = f.read().strip()
+        except OSError:
+            continue
+        out.setdefault(name, set()).add((int(fields[38]), int(fields[37])))
+    return out
+
+
+@pytest.mark.skipif(realtime.permitted(45) is not None, reason="SCHED_FIFO is not permitted here")
+def test_a_node_started_with_a_request_runs_every_thread_the_middleware_started_at_its_priority(domain, tmp_path):
+    import time
+
+    from rosgraph import env_for, processes
+
+    env = env_for(domain, tmp_path) | {realtime.ENV: "45"}
+    with processes(env, tmp_path, ("pd_flc", [])) as procs:
+        log = tmp_path / "pd_flc.log"
+        deadline = time.monotonic() + 60
+        while "ready" not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert "ready" in log.read_text(), log.read_text()
+        got = _policies(procs["pd_flc"].pid)
+    assert any(name.startswith("dds.") for name in got), got
+    assert all(pol == {(os.SCHED_FIFO, 45)} for pol in got.values()), got
+    assert "refused" not in log.read_text()
