@@ -5,9 +5,11 @@ A node marks, for the sample stamp it handles, when a message reached its callba
 ``in:<input>`` in the mixer), when it began to publish its answer (``pub``) and when that call
 returned (``sent``), on ``time.monotonic_ns()``: CLOCK_MONOTONIC, one clock for every process of
 the machine, so the marks of different nodes can be subtracted. At exit it writes
-``<dir>/<node>.npz`` (``kind`` index into ``kinds``, ``stamp`` ns, ``t`` ns). A mark is one
-tuple appended to a list (atomic under the GIL, so a plant publishing from its clock thread and
-receiving in the executor's marks safely); off, a mark is one attribute test.
+``<dir>/<node>.npz`` (``kind`` index into ``kinds``, ``stamp`` ns, ``t`` ns). A mark is three
+integers added to one ``array('q')`` in a single ``extend`` (atomic under the GIL, so a plant
+publishing from its clock thread and receiving in the executor's marks safely; and no object the
+garbage collector tracks is kept: a list of tuples grew by thousands of them a second and set off
+full collections of 10 ms inside the traced callbacks); off, a mark is one attribute test.
 :mod:`fjm_control.tools.hops` joins the files.
 """
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import os
 import time
+from array import array
 
 ENV = "FJM_HOP_TRACE"
 
@@ -29,7 +32,7 @@ class HopTrace:
         self.on = self.path is not None
         self.kinds: list[str] = []
         self._index: dict[str, int] = {}
-        self._marks: list[tuple[int, int, int]] = []
+        self._marks = array("q")
 
     def kind(self, name: str) -> int:
         """The index of mark kind ``name`` (registered on first use)."""
@@ -41,11 +44,11 @@ class HopTrace:
 
     def mark(self, kind: int, stamp_ns: int) -> None:
         """Now, for the sample stamped ``stamp_ns``, under ``kind`` (from :meth:`kind`)."""
-        self._marks.append((kind, stamp_ns, time.monotonic_ns()))
+        self._marks.extend((kind, stamp_ns, time.monotonic_ns()))
 
     def mark_at(self, kind: int, stamp_ns: int, t_ns: int) -> None:
         """``t_ns`` (``time.monotonic_ns()``, taken before the stamp was read), for ``stamp_ns``."""
-        self._marks.append((kind, stamp_ns, t_ns))
+        self._marks.extend((kind, stamp_ns, t_ns))
 
     def save(self) -> str | None:
         """Write the marks (if on); the file's path."""
@@ -53,6 +56,6 @@ class HopTrace:
             return None
         import numpy as np
 
-        marks = np.array(self._marks, dtype=np.int64).reshape(-1, 3)
+        marks = np.frombuffer(self._marks, dtype=np.int64).reshape(-1, 3) if self._marks else np.zeros((0, 3), np.int64)
         np.savez(self.path, kind=marks[:, 0], stamp=marks[:, 1], t=marks[:, 2], kinds=np.array(self.kinds))
         return self.path

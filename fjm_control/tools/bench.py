@@ -33,7 +33,7 @@ of the repeats, as simulated seconds per wall second.
 
 (c)-(e) The live PD-FLC-FLC graph through ``fjm run`` in real time at 1 kHz, in
 each configuration of :data:`VARIANTS` (separate processes or ``composed`` in
-one process; SCHED_FIFO and locked memory; frozen GC), then separate processes
+one process; SCHED_FIFO by default, normal priority, frozen GC, ...), then separate processes
 at 1, 2 and 5 kHz and with 1, 2, 4 extra idle JointState readers. Figures come
 from the plant (its loop statistics) and /proc (CPU after the first second):
 
@@ -128,7 +128,7 @@ class Settings:
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
                 graph_s=60.0, scale_s=10.0, variants=("separate", "separate_normal", "separate_bag",
-                                                      "separate_bag_normal", "separate_bag_gc_normal",
+                                                      "separate_bag_normal", "separate_bag_gc_freeze",
                                                       "separate_bag_busy", "separate_bag_busy_normal",
                                                       "separate_aligned", "separate_shm",
                                                       "separate_best_effort", "separate_bag_best_effort",
@@ -164,7 +164,8 @@ VARIANTS: dict[str, dict] = {
     "separate_normal": {"realtime": False},
     "separate_bag": {"bag": True},
     "separate_bag_normal": {"bag": True, "realtime": False},
-    "separate_bag_gc_normal": {"bag": True, "gc_mode": "normal"},
+    "separate_gc_freeze": {"gc_mode": "freeze"},
+    "separate_bag_gc_freeze": {"bag": True, "gc_mode": "freeze"},
     "separate_bag_busy": {"bag": True, "busy": 2},
     "separate_bag_busy_normal": {"bag": True, "busy": 2, "realtime": False},
     "separate_bag_busy_shm": {"bag": True, "busy": 2, "transport": "shm"},
@@ -184,9 +185,8 @@ VARIANTS: dict[str, dict] = {
     "composed_bag_normal": {"composed": True, "bag": True, "realtime": False},
 }
 """Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields).
-Each runs with ``fjm run``'s defaults but for its fields: SCHED_FIFO where permitted and the GC
-frozen after start-up; ``*_normal`` is the same at normal priority (``--no-realtime``, the
-default before session 15), ``*_gc_normal`` SCHED_FIFO with the collector left as it is."""
+Each runs with ``fjm run``'s defaults but for its fields (SCHED_FIFO where permitted);
+``*_normal`` is the same at normal priority (``--no-realtime``, the default before session 15)."""
 RATES_HZ = (1000.0, 2000.0, 5000.0)
 IDLE_READERS = (1, 2, 4)
 
@@ -367,11 +367,11 @@ def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = Fa
     A run too short for metrics (``ShortRun``) gives the plant's figures, no response, and its
     reason under ``short``."""
     import pathlib
-    import tempfile
 
-    from fjm_control.tools.run import RunSpec, ShortRun, run as run_graph
+    from fjm_control.tools.run import RunSpec, ShortRun, run as run_graph, scratch_dir
 
-    with tempfile.TemporaryDirectory(prefix="fjm_bench_") as tmp:
+    with scratch_dir("fjm_bench_") as tmp:
+        kw["out"] = tmp / "run"
         if params:
             f = pathlib.Path(tmp) / "overrides.yaml"
             f.write_text("".join(f"{node}:\n  ros__parameters:\n" + "".join(f"    {k}: {v}\n" for k, v in ps.items())
@@ -638,16 +638,18 @@ def side_by_side(names: tuple[str, ...], rounds: int, seconds: float) -> dict[st
 
 
 def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]:
-    """One line per configuration and round: latency (us), rate, stale and late samples, overshoot."""
+    """One line per configuration and round: latency and jitter p99 (us), rate, stale and late
+    samples, overshoot."""
     lines = [f"Side by side, {GRAPH_SCHEME}, real time, {seconds:g} s per run, rounds interleaved "
-             f"(latency us; stale and late of the samples)",
-             f"  {'configuration':<28} {'round':>5} {'lat p50':>7} {'p99':>7} {'max':>7} {'rate Hz':>8} "
+             f"(latency us; jitter: |tick interval - period| us; stale and late of the samples)",
+             f"  {'configuration':<28} {'round':>5} {'lat p50':>7} {'p99':>7} {'max':>7} {'jit p99':>7} {'rate Hz':>8} "
              f"{'stale':>6} {'late':>6} {'samples':>7} {'OS %':>6} {'bag lost':>8}"]
     for name, runs in rows.items():
         for k, g in enumerate(runs, 1):
             bag = (g.get("bag") or {}).get("joint_states_missing")
             over = (g.get("response") or {}).get("overshoot_pct")
-            lines.append(f"  {name:<28} {k:>5} {_pcts(g['latency_us'])} {g['rate_hz'] or float('nan'):>8.1f} "
+            jit = (g.get("jitter_us") or {}).get("p99", float("nan"))
+            lines.append(f"  {name:<28} {k:>5} {_pcts(g['latency_us'])} {jit:>7.0f} {g['rate_hz'] or float('nan'):>8.1f} "
                          f"{_int(g['stale_samples']):>6} {_int(g['late_samples']):>6} {_int(g['samples']):>7} "
                          f"{over if over is not None else float('nan'):>6.1f} {_int(bag):>8}")
             if g.get("short"):

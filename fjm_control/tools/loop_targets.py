@@ -12,13 +12,11 @@ reads ``-``.
 from __future__ import annotations
 
 import dataclasses
-import pathlib
-import tempfile
 from typing import Callable
 
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
-from fjm_control.tools.run import DEFAULT_TRANSPORT, RunSpec
+from fjm_control.tools.run import DEFAULT_TRANSPORT, RunSpec, scratch_dir
 
 GRAPH_SCHEME = "pd_flc_flc"
 """The scheme of the bench's live graph and of the targets."""
@@ -44,8 +42,8 @@ def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[], obje
         ref = delay_margin(scheme).rows[0][1]
         runs = []
         for _ in range(n):
-            with tempfile.TemporaryDirectory(prefix="fjm_bench_rec_") as tmp:
-                res = run_graph(RunSpec(scheme, duration, bag=pathlib.Path(tmp) / "bag"), log=lambda s: None)
+            with scratch_dir("fjm_bench_rec_") as tmp:
+                res = run_graph(RunSpec(scheme, duration, out=tmp / "run", bag=tmp / "bag"), log=lambda s: None)
             bag = res["run"].get("bag", {})
             plant = res["run"].get("plant", {})
             runs.append({**_judge(res["schemes"][scheme], ref),

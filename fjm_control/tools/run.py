@@ -120,8 +120,7 @@ class RunSpec:
     ``realtime``: SCHED_FIFO and locked memory in every node (``rt_priority`` of
     :data:`fjm_control.core.graph.EXECUTABLES`); None (the default) is :func:`realtime_choice`'s:
     on for a real-time run where the system permits it. ``gc_mode`` (:data:`GC_MODES`) sets
-    their garbage collector (``fjm_control/ros/realtime.py``; None: ``freeze`` with ``realtime``,
-    else ``normal``, untouched); ``pin`` (with ``realtime``) puts the plant alone on
+    their garbage collector (``fjm_control/ros/realtime.py``; None: ``normal``, untouched); ``pin`` (with ``realtime``) puts the plant alone on
     the last CPU and every other node on the rest; ``plant="external"`` starts no plant: the
     controllers run against whatever already publishes the joint states (``fjm_driver`` on a rig, a
     third-party driver); ``transport``: see :data:`TRANSPORTS`; ``recorder_niceness`` sets the
@@ -474,6 +473,31 @@ def realtime_choice(asked: bool | None, lockstep: bool, permitted=realtime_permi
     return True, "default (permitted here)"
 
 
+@contextlib.contextmanager
+def scratch_dir(prefix: str):
+    """A new directory in the temporary directory for a run's logs and bag: removed when the block
+    ends normally, kept (and named by the error) when it raises."""
+    d = pathlib.Path(tempfile.mkdtemp(prefix=prefix))
+    yield d
+    shutil.rmtree(d, ignore_errors=True)
+
+
+def realtime_env(name: str, on: bool, gc_mode: str, pin: bool = False) -> dict[str, str]:
+    """The real-time variables of executable ``name``'s process (:mod:`fjm_control.ros.realtime`):
+    its ``rt_priority`` when ``on`` (``pin``: the plant alone on the last CPU, the rest on the
+    others), and ``gc_mode`` unless ``normal``."""
+    out: dict[str, str] = {}
+    if on:
+        out[REALTIME_ENV] = str(EXECUTABLES[name].rt_priority)
+        ncpu = os.cpu_count() or 1
+        if pin and ncpu > 1:
+            cpus = [ncpu - 1] if name == "plant_sim" else list(range(ncpu - 1))
+            out[REALTIME_ENV] += ":" + ",".join(map(str, cpus))
+    if gc_mode != "normal":
+        out[GC_ENV] = gc_mode
+    return out
+
+
 def run(spec: RunSpec, log=print, progress=None) -> dict:
     """Run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log`` takes
     the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so far."""
@@ -490,7 +514,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     shm_before = shm_entries()
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
     rt_on, rt_why = realtime_choice(spec.realtime, lockstep)
-    gc_mode = spec.gc_mode if spec.gc_mode is not None else ("freeze" if rt_on else "normal")
+    gc_mode = spec.gc_mode if spec.gc_mode is not None else "normal"
     n_expected = int(round(duration * rate)) + 1
 
     warm: dict[str, object] = {}
@@ -513,15 +537,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             launches[f"idle_reader_{i}"] = [sys.executable, "-m", IDLE_READER]
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
-            penv = dict(env)
-            if rt_on and not name.startswith("idle_reader"):
-                penv[REALTIME_ENV] = str(EXECUTABLES[name].rt_priority)
-                ncpu = os.cpu_count() or 1
-                if spec.pin and ncpu > 1:
-                    cpus = [ncpu - 1] if name == "plant_sim" else list(range(ncpu - 1))
-                    penv[REALTIME_ENV] += ":" + ",".join(map(str, cpus))
-            if gc_mode != "normal":
-                penv[GC_ENV] = gc_mode
+            penv = env if name.startswith("idle_reader") else env | realtime_env(name, rt_on, gc_mode, spec.pin)
             # Entry points take SIGINT/SIGTERM once they can (fjm_control/ros/entry.py); the idle
             # readers are plain modules.
             with stop_signals_held() if name in EXECUTABLES else contextlib.nullcontext():
