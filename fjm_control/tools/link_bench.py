@@ -23,7 +23,7 @@ import tempfile
 from fjm_control.core.graph import sample_readers
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
 from fjm_control.ros.entry import stop_signals_held
-from fjm_control.tools.run import stop_all
+from fjm_control.tools.run import scratch_dir, stop_all
 from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
 
 DELAYS_MS = (0.0, 2.0, 4.0, 6.0, 8.0)
@@ -36,11 +36,13 @@ def _bin(name: str) -> str:
 
 
 def _fjm_run(prefix: list[str], env: dict, scheme: str, duration: float, extra: list[str]) -> dict:
-    p = subprocess.run([*prefix, _bin("fjm"), "run", "--scheme", scheme, "--duration", repr(duration),
-                        "--json", *extra], env=env, capture_output=True, text=True, timeout=600 + 4 * duration)
-    if p.returncode != 0:
-        raise RuntimeError(f"fjm run failed ({p.returncode}): {p.stderr[-1500:]}")
-    return json.loads(p.stdout)
+    with scratch_dir("fjm_link_run_") as out:
+        p = subprocess.run([*prefix, _bin("fjm"), "run", "--scheme", scheme, "--duration", repr(duration),
+                            "--out", str(out), "--json", *extra], env=env, capture_output=True, text=True,
+                           timeout=600 + 4 * duration)
+        if p.returncode != 0:
+            raise RuntimeError(f"fjm run failed ({p.returncode}; logs in {out}): {p.stderr[-1500:]}")
+        return json.loads(p.stdout)
 
 
 def _figures(result: dict, plant: dict, scheme: str, ref: dict) -> dict:
