@@ -20,6 +20,11 @@ and ``fjm bench`` start every node so.
 Each entry point also makes :data:`STACKS_SIGNAL` print every thread's Python stack to stderr (the
 node's log under ``fjm run``), the node running on: ``fjm run`` sends it to a node that has not
 stopped within its grace time, before killing it, so the log says where the node hung.
+Before the node module (and with it numpy and scipy) is imported, the entry point also sets
+:data:`BLAS_THREADS` to one thread unless the environment says otherwise: a node's linear algebra
+is a few 4x4 products, and OpenBLAS's worker threads under SCHED_FIFO can hang the process (the
+plant pinned to one CPU waited for ever in scipy's ``expm``, its caller spinning in
+``exec_blas_async_wait`` for a worker of the same priority on the same CPU).
 This module imports nothing but the standard library and the node table
 (:mod:`fjm_control.core.graph`, itself standard library only).
 """
@@ -29,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import faulthandler
 import importlib
+import os
 import signal
 from typing import Any, Callable, Iterator
 
@@ -39,6 +45,9 @@ RECEIVED: list[int] = []
 STOP_SIGNALS = frozenset((signal.SIGINT, signal.SIGTERM))
 STACKS_SIGNAL = signal.SIGUSR1
 """Prints every thread's stack (faulthandler) and the node goes on."""
+BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+"""Thread-count variables of the BLAS libraries numpy and scipy may load; a node sets each to 1
+unless it is set."""
 
 
 @contextlib.contextmanager
@@ -65,6 +74,8 @@ def _entry(target: str) -> Callable[[], int]:
         signal.signal(signal.SIGTERM, _record)
         faulthandler.register(STACKS_SIGNAL, all_threads=True)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
+        for var in BLAS_THREADS:
+            os.environ.setdefault(var, "1")
         return getattr(importlib.import_module(module), func)()
 
     main.__doc__ = f"Run ``{target}`` with signals recorded from the start."

@@ -56,6 +56,6 @@ class HopTrace:
             return None
         import numpy as np
 
-        marks = np.frombuffer(self._marks, dtype=np.int64).reshape(-1, 3) if self._marks else np.zeros((0, 3), np.int64)
+        marks = np.array(self._marks, dtype=np.int64).reshape(-1, 3)
         np.savez(self.path, kind=marks[:, 0], stamp=marks[:, 1], t=marks[:, 2], kinds=np.array(self.kinds))
         return self.path

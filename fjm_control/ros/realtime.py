@@ -1,8 +1,9 @@
 """Process-level real-time settings for a node: SCHED_FIFO, locked memory, CPU affinity, GC.
 
-``fjm run --realtime`` passes the request to every node it starts through the
-environment (:data:`ENV`), so the entry points stay plain ``ros2 run``
-executables; a user starting a node by hand sets the same variable. The
+``fjm run`` passes the request (by default for a real-time run where the system
+permits it) to every node it starts through the environment (:data:`ENV`), so the
+entry points stay plain ``ros2 run`` executables; a user starting a node by hand
+sets the same variable. The
 scheduling request is applied before ``rclpy.init``: the threads the middleware
 starts then (Fast DDS's ``dds.shm.*``, ``dds.udp.*``, ``dds.ev.*``, ...) inherit
 the policy and priority, so no part of a sample's delivery waits behind

@@ -201,13 +201,14 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: str) -> int:
     """Apply the real-time request of the environment (before ``rclpy.init``, so the
     middleware's threads inherit it), init rclpy with ``args``, stop on SIGINT/SIGTERM (also one
-    received before, see :mod:`fjm_control.ros.entry`), build the nodes, apply the GC mode, log ``ready`` from each (a client's proof that the process has matched it, see
+    received before, see :mod:`fjm_control.ros.entry`), build the nodes, apply the GC mode, log
+    ``ready`` from each (a client's proof that the process has matched it, see
     :mod:`fjm_control.ros.first_call`), spin them together until a signal or a node is
     ``finished``, then destroy them and shut down, within :func:`bounded_teardown`.
 
     Returns 0, or 2 when a parameter file cannot be read, the real-time variables or the ROS
-    arguments cannot be parsed or a node refuses its parameters (``prog: message`` on stderr). Overrides that name no parameter
-    of a node are logged as a warning."""
+    arguments cannot be parsed or a node refuses its parameters (``prog: message`` on stderr).
+    Overrides that name no parameter of a node are logged as a warning."""
     for path in params_files(args):
         try:
             with open(path, "rb"):

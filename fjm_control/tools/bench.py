@@ -365,26 +365,27 @@ def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = Fa
     """One ``fjm run`` of the bench's scheme: ``params`` per node over the scheme's file, ``bag``
     records, ``busy`` busy loops beside, the rest :class:`~fjm_control.tools.run.RunSpec` fields.
     A run too short for metrics (``ShortRun``) gives the plant's figures, no response, and its
-    reason under ``short``."""
+    reason under ``short``; its logs are kept (any failure's are), the others' removed."""
     import pathlib
 
     from fjm_control.tools.run import RunSpec, ShortRun, run as run_graph, scratch_dir
 
-    with scratch_dir("fjm_bench_") as tmp:
-        kw["out"] = tmp / "run"
-        if params:
-            f = pathlib.Path(tmp) / "overrides.yaml"
-            f.write_text("".join(f"{node}:\n  ros__parameters:\n" + "".join(f"    {k}: {v}\n" for k, v in ps.items())
-                                 for node, ps in params.items()))
-            kw["extra_params"] = (f,)
-        if bag:
-            kw["bag"] = pathlib.Path(tmp) / "bag"
-        with busy_loops(busy):
-            try:
+    try:
+        with scratch_dir("fjm_bench_") as tmp:
+            kw["out"] = tmp / "run"
+            if params:
+                f = pathlib.Path(tmp) / "overrides.yaml"
+                f.write_text("".join(f"{node}:\n  ros__parameters:\n"
+                                     + "".join(f"    {k}: {v}\n" for k, v in ps.items())
+                                     for node, ps in params.items()))
+                kw["extra_params"] = (f,)
+            if bag:
+                kw["bag"] = pathlib.Path(tmp) / "bag"
+            with busy_loops(busy):
                 return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
-            except ShortRun as short:
-                return graph_figures({"run": {"plant": short.plant or {}}, "schemes": {GRAPH_SCHEME: {}}}) | {
-                    "short": str(short)}
+    except ShortRun as short:
+        return graph_figures({"run": {"plant": short.plant or {}}, "schemes": {GRAPH_SCHEME: {}}}) | {
+            "short": str(short)}
 
 
 def bench_graph(cfg: Settings, step: Callable[[float], object] = lambda s: None) -> dict:
@@ -642,14 +643,16 @@ def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]
     samples, overshoot."""
     lines = [f"Side by side, {GRAPH_SCHEME}, real time, {seconds:g} s per run, rounds interleaved "
              f"(latency us; jitter: |tick interval - period| us; stale and late of the samples)",
-             f"  {'configuration':<28} {'round':>5} {'lat p50':>7} {'p99':>7} {'max':>7} {'jit p99':>7} {'rate Hz':>8} "
+             f"  {'configuration':<28} {'round':>5} {'lat p50':>7} {'p99':>7} {'max':>7} {'jit p99':>7} "
+             f"{'rate Hz':>8} "
              f"{'stale':>6} {'late':>6} {'samples':>7} {'OS %':>6} {'bag lost':>8}"]
     for name, runs in rows.items():
         for k, g in enumerate(runs, 1):
             bag = (g.get("bag") or {}).get("joint_states_missing")
             over = (g.get("response") or {}).get("overshoot_pct")
             jit = (g.get("jitter_us") or {}).get("p99", float("nan"))
-            lines.append(f"  {name:<28} {k:>5} {_pcts(g['latency_us'])} {jit:>7.0f} {g['rate_hz'] or float('nan'):>8.1f} "
+            lines.append(f"  {name:<28} {k:>5} {_pcts(g['latency_us'])} {jit:>7.0f} "
+                         f"{g['rate_hz'] or float('nan'):>8.1f} "
                          f"{_int(g['stale_samples']):>6} {_int(g['late_samples']):>6} {_int(g['samples']):>7} "
                          f"{over if over is not None else float('nan'):>6.1f} {_int(bag):>8}")
             if g.get("short"):

@@ -120,7 +120,8 @@ class RunSpec:
     ``realtime``: SCHED_FIFO and locked memory in every node (``rt_priority`` of
     :data:`fjm_control.core.graph.EXECUTABLES`); None (the default) is :func:`realtime_choice`'s:
     on for a real-time run where the system permits it. ``gc_mode`` (:data:`GC_MODES`) sets
-    their garbage collector (``fjm_control/ros/realtime.py``; None: ``normal``, untouched); ``pin`` (with ``realtime``) puts the plant alone on
+    their garbage collector (``fjm_control/ros/realtime.py``; None: ``normal``, untouched);
+    ``pin`` (with ``realtime``) puts the plant alone on
     the last CPU and every other node on the rest; ``plant="external"`` starts no plant: the
     controllers run against whatever already publishes the joint states (``fjm_driver`` on a rig, a
     third-party driver); ``transport``: see :data:`TRANSPORTS`; ``recorder_niceness`` sets the

@@ -11,7 +11,7 @@ import time
 import pytest
 from rosgraph import BIN, env_for, new_domain
 
-from fjm_control.ros.entry import stop_signals_held
+from fjm_control.ros.entry import BLAS_THREADS, stop_signals_held
 
 SELF_INTERRUPTING = textwrap.dedent("""
     import os, signal
@@ -42,6 +42,28 @@ def test_a_signal_while_the_node_module_imports_is_kept_until_run_node(tmp_path,
         assert p.returncode == 0, p.stderr
     else:
         assert p.returncode != 0, (p.returncode, p.stderr)
+
+
+@pytest.mark.parametrize("preset", [None, "3"])
+def test_a_node_loads_blas_with_one_thread_unless_the_environment_says_otherwise(tmp_path, preset):
+    (tmp_path / "blas_node.py").write_text(textwrap.dedent("""
+        import os
+        import numpy
+
+        def main():
+            print(os.environ["OPENBLAS_NUM_THREADS"], len(os.listdir("/proc/self/task")))
+            return 0
+    """))
+    env = {k: v for k, v in env_for(new_domain(), tmp_path).items() if k not in BLAS_THREADS}
+    if preset is not None:
+        env["OPENBLAS_NUM_THREADS"] = preset
+    code = "import sys; from fjm_control.ros.entry import _entry; sys.exit(_entry('blas_node:main')())"
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=120)
+    value, threads = p.stdout.split()
+    assert p.returncode == 0 and value == (preset if preset is not None else "1"), p.stderr
+    if preset is None:
+        assert threads == "1"
 
 
 def test_every_node_executable_goes_through_the_entry_module():
