@@ -38,7 +38,8 @@ from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.stacks import save_native_stacks
 from fjm_control.ros.entry import STACKS_SIGNAL, stop_signals_held
 from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S, TEARDOWN_SPIN
-from fjm_control.ros.realtime import ENV as REALTIME_ENV, GC_ENV, permitted as realtime_permitted
+from fjm_control.ros.realtime import (ENV as REALTIME_ENV, GC_ENV, GC_MODES as NODE_GC_MODES,
+                                     permitted as realtime_permitted)
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
 """The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
@@ -393,7 +394,7 @@ def crashed_nodes(codes: dict[str, int], shm_before: set[str], log=print) -> dic
     return {n: c for n, c in codes.items() if c not in (0, -signal.SIGINT, 130, TEARDOWN_CUT)}
 
 
-GC_MODES = ("freeze", "off", "normal")
+GC_MODES = (*NODE_GC_MODES, "normal")
 """``RunSpec.gc_mode``: the nodes' :data:`~fjm_control.ros.realtime.GC_ENV` (``normal``: unset)."""
 TRANSPORTS = ("udp", "shm")
 """``--transport``: ``udp`` is UDPv4 on loopback alone, through the profile :data:`UDP_PROFILE`;
