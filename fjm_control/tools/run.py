@@ -546,7 +546,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                 procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
                                                start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
-            f"nodes {', '.join(procs)}; SCHED_FIFO {'on' if rt_on else 'off'} ({rt_why}); logs in {logdir}")
+            f"nodes {', '.join(procs)}; SCHED_FIFO {'on' if rt_on else 'off'}: {rt_why}; logs in {logdir}")
 
     def done(r: Recording) -> bool:
         if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed")):
