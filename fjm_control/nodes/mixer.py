@@ -22,11 +22,12 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from fjm_control.core.cdr import HubWriter, decode_joint_state
 from fjm_control.core.mixer import Mixer, MixerConfig
 from fjm_control.core.messages import BadMessage, check_lead, read_command, read_stamp
 from fjm_control.core.topics import CMD_PREFIX, VOLTAGE_CMD
 from fjm_control.ros.hop_trace import HopTrace
-from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
+from fjm_control.ros.messages import BadInputCounter
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
@@ -46,16 +47,19 @@ class MixerNode(Node):
             "stats_file", "", ParameterDescriptor(description="write the input counts there as JSON on exit",
                                                   read_only=True)).value)
         self.pub = self.create_publisher(JointState, VOLTAGE_CMD, PUBLISH_QOS)
+        self._writer = HubWriter("effort")
         self.trace = HopTrace("mixer")
         self._in_marks = {name: self.trace.kind(f"in:{name}") for name in inputs}
         self._marks = (self.trace.kind("pub"), self.trace.kind("sent"))
         for name in inputs:
-            loop_reader(self, JointState, CMD_PREFIX + name, lambda msg, n=name: self.on_input(n, msg))
+            loop_reader(self, JointState, CMD_PREFIX + name, lambda data, n=name: self.on_input(n, data), raw=True)
         self.get_logger().info(f"mixer: inputs {inputs}, limit {c.voltage_limit:g} V")
 
-    def on_input(self, name: str, msg: JointState) -> None:
+    def on_input(self, name: str, data: bytes) -> None:
+        """A command of input ``name``, as its serialised bytes."""
         t_in = time.monotonic_ns() if self.trace.on else 0
         try:
+            msg = decode_joint_state(data)
             v = read_command(msg)
             ns = read_stamp(msg.header.stamp)
             if self.trace.on:
@@ -85,10 +89,7 @@ class MixerNode(Node):
 
     def publish(self, ready: list) -> None:
         for ns, volts, _used in ready:
-            out = JointState()
-            set_stamp_ns(out.header.stamp, ns)
-            out.name = ["hub"]
-            out.effort = [volts]
+            out = self._writer.pack(*divmod(ns, 1_000_000_000), volts)
             if self.trace.on:
                 self.trace.mark(self._marks[0], ns)
             self.pub.publish(out)

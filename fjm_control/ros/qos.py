@@ -41,13 +41,15 @@ reliable writer never waits for a lost sample's repair: it takes the next one (t
 the gap), where a reliable reader holds every later sample until the repair arrives."""
 
 
-def loop_reader(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None]) -> Any:
+def loop_reader(node: Any, msg_type: Any, topic: str, callback: Callable[[Any], None], raw: bool = False) -> Any:
     """A loop reader of ``topic`` on ``node``: :data:`LOOP_READER_QOS`, overridable by
     :data:`LOOP_OVERRIDES` (applied to a copy: rclpy writes them into the profile it is given);
-    ValueError naming the parameter for an override rclpy cannot use."""
+    ``raw``: the callback gets the serialised bytes (:mod:`fjm_control.core.cdr`); ValueError
+    naming the parameter for an override rclpy cannot use."""
     qos = copy.copy(LOOP_READER_QOS)
     try:
-        return node.create_subscription(msg_type, topic, callback, qos, qos_overriding_options=LOOP_OVERRIDES)
+        return node.create_subscription(msg_type, topic, callback, qos, qos_overriding_options=LOOP_OVERRIDES,
+                                        raw=raw)
     except (InvalidParameterTypeException, InvalidQosOverridesError, RuntimeError) as exc:
         raise ValueError(f"qos_overrides.{topic}.subscription: {exc} (reliability: reliable or "
                          "best_effort; depth: an integer >= 1)") from None

@@ -11,6 +11,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from fjm_control.core.cdr import HubWriter, JointStateData, decode_joint_state
 from fjm_control.core.messages import BadMessage, check_lead, read_joint_state, read_schedule, read_stamp
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.topics import JOINT_STATES, REFERENCE
@@ -53,12 +54,13 @@ class SampleDriven(Node):
         self.received = 0
         self.schedule_reach = 0.0
         self.pub = self.create_publisher(JointState, out_topic, PUBLISH_QOS)
+        self._writer = HubWriter(self.output_field)
         self._last_ns: int | None = None
-        self._last_out: JointState | None = None
-        self._waiting: list[tuple[int, JointState, tuple[float, float, float, float]]] = []
+        self._last_out: bytes | None = None
+        self._waiting: list[tuple[int, JointStateData, tuple[float, float, float, float]]] = []
         self.trace = HopTrace(name)
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
-        loop_reader(self, JointState, JOINT_STATES, self.on_sample)
+        loop_reader(self, JointState, JOINT_STATES, self.on_sample, raw=True)
         self._schedule_sub = None
         self._stuck_seen: int | None = None
         """``answered`` at the last look that found samples waiting (None: none were)."""
@@ -116,9 +118,11 @@ class SampleDriven(Node):
                                   *(abs(v) for v in self.schedule.values))
         self.retry_pending()
 
-    def on_sample(self, msg: JointState) -> None:
+    def on_sample(self, data: bytes) -> None:
+        """A plant sample, as its serialised bytes."""
         t_in = time.monotonic_ns() if self.trace.on else 0
         try:
+            msg = decode_joint_state(data)
             state = read_joint_state(msg)
             ns = read_stamp(msg.header.stamp)
             check_lead(ns, self.now_ns())
@@ -161,10 +165,8 @@ class SampleDriven(Node):
             bound = self.output_bound()
             value = bound if value > bound else -bound if value < -bound else value
             self._last_ns = ns
-            out = JointState()
-            out.header.stamp = msg.header.stamp
-            out.name = ["hub"]
-            setattr(out, self.output_field, [value])
+            stamp = msg.header.stamp
+            out = self._writer.pack(stamp.sec, stamp.nanosec, value)
             self._last_out = out
             if self.trace.on:
                 self.trace.mark(self._marks[1], ns)

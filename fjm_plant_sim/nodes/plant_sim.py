@@ -44,10 +44,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from fjm_control.core.cdr import decode_joint_state, pack_sample
 from fjm_control.core.messages import BadMessage, check_answer_stamp, read_command, read_stamp
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.ros.hop_trace import HopTrace
-from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message, set_stamp_ns
+from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
@@ -120,11 +121,10 @@ class PlantSimNode(Node):
         self.stats = LoopStats(self.dt, c.latency_warning, 0.0 if c.lockstep else c.max_command_age)
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
-        self._msg = sample_message()
         self.trace = HopTrace("plant_sim")
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
-        self.cmd_sub = loop_reader(self, JointState, VOLTAGE_CMD, self.on_command)
+        self.cmd_sub = loop_reader(self, JointState, VOLTAGE_CMD, self.on_command, raw=True)
         self.create_service(Trigger, RESET, self.on_reset)
         self.loop: RealTimeLoop | LockStepLoop = (LockStepLoop if c.lockstep else RealTimeLoop)(self)
         self.get_logger().info(
@@ -145,7 +145,7 @@ class PlantSimNode(Node):
 
     def publish(self, ns: int, state: State, held: float) -> None:
         """Send the sample stamped ``ns`` (ns): ``state`` (rad, rad/s), ``held`` (V) in ``effort[0]``."""
-        msg = fill_sample(self._msg, ns, state, held)
+        msg = pack_sample(ns, state, held)
         self.stats.published(ns, time.monotonic())
         self.core.published(time.monotonic(), ns)
         if self.trace.on:
@@ -163,9 +163,11 @@ class PlantSimNode(Node):
         if core.hub_latched:
             self.get_logger().error(hub_trip_message(core.theta, self.config.hub_limit_deg))
 
-    def on_command(self, msg: JointState) -> None:
+    def on_command(self, data: bytes) -> None:
+        """A command, as its serialised bytes."""
         t_in = time.monotonic_ns() if self.trace.on else 0
         try:
+            msg = decode_joint_state(data)
             volts = read_command(msg)
             ns = read_stamp(msg.header.stamp)
             if self.trace.on:

@@ -558,8 +558,8 @@ def test_a_restarted_shaper_carries_on_from_the_current_reference(tmp_path, monk
     """In-process: a shaper whose first sample comes long after the step outputs the step value
     at once (its history is the schedule's value one period earlier), not a re-shaped step."""
     import rclpy
-    from sensor_msgs.msg import JointState
 
+    from fjm_control.core.cdr import decode_joint_state, pack_sample
     from fjm_control.ros.messages import schedule_message
     from fjm_control.nodes.zvdd_shaper import ShaperNode
     from fjm_control.core.reference import StepSchedule
@@ -570,14 +570,11 @@ def test_a_restarted_shaper_carries_on_from_the_current_reference(tmp_path, monk
     try:
         node = ShaperNode()
         out = []
-        monkeypatch.setattr(node.pub, "publish", lambda m: out.append(m.position[0]))
+        monkeypatch.setattr(node.pub, "publish", lambda b: out.append(decode_joint_state(b).position[0]))
         step = math.radians(50.0)
         node.on_schedule(schedule_message(StepSchedule((100.0,), (step,))))
         for k in range(3):
-            m = JointState()
-            m.header.stamp.sec, m.header.stamp.nanosec = 200, k * 1_000_000
-            m.name, m.position, m.velocity = ["hub", "deflection"], [0.0, 0.0], [0.0, 0.0]
-            node.on_sample(m)
+            node.on_sample(pack_sample(200_000_000_000 + k * 1_000_000, (0.0, 0.0, 0.0, 0.0), 0.0))
         assert out == pytest.approx([step] * 3, rel=1e-9)
         node.destroy_node()
     finally:

@@ -21,18 +21,10 @@ def rclpy_default(monkeypatch, tmp_path):
         rclpy.shutdown()
 
 
-def _sample(k: int):
-    from sensor_msgs.msg import JointState
+def _sample(k: int) -> bytes:
+    from fjm_control.core.cdr import pack_sample
 
-    from fjm_control.ros.messages import set_stamp_ns
-
-    m = JointState()
-    set_stamp_ns(m.header.stamp, 1_000_000_000 + k * 1_000_000)
-    m.name = ["hub", "deflection"]
-    m.position = [0.0, 0.0]
-    m.velocity = [0.0, 0.0]
-    m.effort = [0.0, 0.0]
-    return m
+    return pack_sample(1_000_000_000 + k * 1_000_000, (0.0, 0.0, 0.0, 0.0), 0.0)
 
 
 def test_a_schedule_its_reader_holds_unannounced_is_taken_once_samples_are_stuck(rclpy_default):
