@@ -86,7 +86,8 @@ def _string(data: bytes, pos: int, u32: struct.Struct) -> tuple[str, int]:
 def decode_joint_state(data: bytes) -> JointStateData:
     """The JointState in ``data`` (serialised, with its encapsulation header); BadMessage
     ("message encoding") for an encapsulation other than plain CDR, ("message layout") for bytes
-    that do not hold a whole JointState."""
+    that do not hold a whole JointState. Bytes after the message are ignored: rclpy's
+    ``serialize_message`` hands over its buffer, which can be longer than the message."""
     order = ENCAPSULATION.get(data[0:2])
     if order is None:
         raise BadMessage("message encoding")

@@ -19,6 +19,7 @@ import dataclasses
 
 from sensor_msgs.msg import JointState
 
+from fjm_control.core.cdr import decode_joint_state
 from fjm_control.core.controllers import PDFLC, PDFLCConfig
 from fjm_control.core.params import check, spec, specs
 from fjm_control.core.messages import BadMessage, check_lead, read_reference, read_stamp
@@ -60,7 +61,7 @@ class PDFLCNode(SampleDriven):
         self.shaped_mode = wiring.use_shaped_reference
         self.wait_for_shaped = wiring.wait_for_shaped
         if self.shaped_mode:
-            loop_reader(self, JointState, REFERENCE_SHAPED, self.on_shaped)
+            loop_reader(self, JointState, REFERENCE_SHAPED, self.on_shaped, raw=True)
         else:
             self.subscribe_schedule()
 
@@ -73,8 +74,10 @@ class PDFLCNode(SampleDriven):
     def waiting_for(self) -> str:
         return f"the shaped reference on {REFERENCE_SHAPED}" if self.shaped_mode else super().waiting_for()
 
-    def on_shaped(self, msg: JointState) -> None:
+    def on_shaped(self, data: bytes) -> None:
+        """A shaped reference, as its serialised bytes."""
         try:
+            msg = decode_joint_state(data)
             value = read_reference(msg)
             ns = read_stamp(msg.header.stamp)
             check_lead(ns, self.now_ns())

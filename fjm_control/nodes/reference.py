@@ -21,6 +21,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from fjm_control.core.cdr import decode_joint_state
 from fjm_control.core.params import check, spec
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.messages import BadMessage, check_lead, read_joint_state, read_stamp
@@ -79,12 +80,14 @@ class ReferenceNode(Node):
         self.bad = BadInputCounter(self)
         self.schedule: StepSchedule | None = None
         self.pub = self.create_publisher(Float64MultiArray, REFERENCE, LATCHED_QOS)
-        self.sub = self.create_subscription(JointState, JOINT_STATES, self.on_sample, LOOP_QOS)
+        self.sub = self.create_subscription(JointState, JOINT_STATES, self.on_sample, LOOP_QOS, raw=True)
 
-    def on_sample(self, msg: JointState) -> None:
+    def on_sample(self, data: bytes) -> None:
+        """A plant sample, as its serialised bytes: the first usable one anchors the schedule."""
         if self.schedule is not None:
             return
         try:
+            msg = decode_joint_state(data)
             read_joint_state(msg)
             ns = read_stamp(msg.header.stamp)
             check_lead(ns, self.get_clock().now().nanoseconds)

@@ -30,6 +30,7 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from fjm_control.core.cdr import JointStateData, decode_joint_state
 from fjm_control.core.messages import BadMessage, read_command, read_stamp
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message
@@ -86,7 +87,7 @@ class DriverNode(LifecycleNode):
         self._last_ns = -1
         self._epoch: tuple[int, float] | None = None
         self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
-        loop_reader(self, JointState, VOLTAGE_CMD, self.on_command)
+        loop_reader(self, JointState, VOLTAGE_CMD, self.on_command, raw=True)
         self.create_service(Trigger, RESET, self.on_reset)
         self.timer = self.create_timer(self.period, self.tick)
         self.timer.cancel()
@@ -163,12 +164,14 @@ class DriverNode(LifecycleNode):
         self.release()
         return SUCCESS
 
-    def parse_command(self, msg: JointState) -> float:
-        """The voltage of a command message; BadMessage if unusable."""
+    def parse_command(self, msg: JointStateData) -> float:
+        """The voltage of a command (decoded, with the fields of a JointState); BadMessage if unusable."""
         return read_command(msg)
 
-    def on_command(self, msg: JointState) -> None:
+    def on_command(self, data: bytes) -> None:
+        """A command, as its serialised bytes."""
         try:
+            msg = decode_joint_state(data)
             v = self.parse_command(msg)
         except BadMessage as exc:
             self.bad(str(exc))

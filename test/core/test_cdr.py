@@ -132,3 +132,8 @@ def test_a_huge_array_count_is_refused_without_allocating_it():
     assert struct.unpack_from("<I", GOOD, at)[0] == 2
     with pytest.raises(BadMessage, match="message layout"):
         decode_joint_state(_with_count(GOOD, at, 2 ** 31))
+
+
+def test_bytes_after_the_message_are_ignored():
+    """rclpy's serialize_message can hand over a buffer longer than the message it holds."""
+    assert decode_joint_state(GOOD + b"\x01\x02\x03\x04\x05\x06\x07\x08") == decode_joint_state(GOOD)

@@ -203,6 +203,31 @@ BACK = st.integers(0, 2**62)
 """Reduced modulo the last good stamp: a stamp strictly older than it."""
 USED = st.sampled_from([("pos", "hub"), ("pos", "deflection"), ("vel", "hub"), ("vel", "deflection")])
 
+BYTE_DEFECTS = {
+    "message encoding": st.fixed_dictionaries({"encoding": st.binary(min_size=2, max_size=2).filter(
+        lambda b: b not in (b"\x00\x00", b"\x00\x01"))}),
+    "message layout": st.fixed_dictionaries({"keep": st.floats(0.0, 1.0)}),
+}
+"""Kind -> defect of a message's serialised bytes (the loop's readers take bytes and decode them,
+fjm_control/core/cdr.py): another encapsulation, or cut short by at least eight bytes (a whole
+float64 at the end, so no padding the middleware might add can complete it)."""
+
+
+def corrupt(msg, d: dict):
+    """``msg`` itself, or its serialised bytes carrying byte defect ``d``. The bytes come from the
+    package's writer (oracle-tested against rosbags): rclpy's ``serialize_message`` may return its
+    buffer with unused bytes after the message, so a cut of its tail could leave it whole."""
+    if "encoding" not in d and "keep" not in d:
+        return msg
+    from fjm_control.core.cdr import JointStateWriter
+
+    w = JointStateWriter(msg.name, len(msg.position), len(msg.velocity), len(msg.effort), msg.header.frame_id)
+    data = w.pack(msg.header.stamp.sec, msg.header.stamp.nanosec, msg.position, msg.velocity, msg.effort)
+    if "encoding" in d:
+        return d["encoding"] + data[2:]
+    return data[:2 + int(d["keep"] * (len(data) - 10))]
+
+
 SAMPLE_DEFECTS = {
     "joint names": st.fixed_dictionaries({"names": st.lists(
         st.sampled_from(["hub", "deflection", "tip", "HUB", "Deflection", "", "hub "]), max_size=5).filter(
@@ -215,6 +240,7 @@ SAMPLE_DEFECTS = {
     "stamp invalid": st.fixed_dictionaries({"stamp": STAMP_INVALID}),
     "stamp in the future": st.fixed_dictionaries({"lead": LEAD_NS}),
     "stamp going backwards": st.fixed_dictionaries({"back": BACK}),
+    **BYTE_DEFECTS,
 }
 """Kind -> strategy for the defect of a plant sample with exactly that defect."""
 
@@ -250,6 +276,7 @@ def value_and_stamp_defects(out_of_range: float) -> dict:
         "stamp invalid": st.fixed_dictionaries({"stamp": STAMP_INVALID}),
         "stamp in the future": st.fixed_dictionaries({"lead": LEAD_NS}),
         "stamp going backwards": st.fixed_dictionaries({"back": BACK}),
+        **BYTE_DEFECTS,
     }
 
 
@@ -477,13 +504,13 @@ def test_sample_readers_survive_malformed_samples(graph, tmp_path):
         fill = Filler(seed)
         last = state["last"]
         for kind, d in bad:
-            js_pub.publish(sample(sample_body(d, fill), *stamp_of(d, last + 1, last)))
+            js_pub.publish(corrupt(sample(sample_body(d, fill), *stamp_of(d, last + 1, last)), d))
             sent["js", kind] += 1
         for kind, d in bad_shaped:
             m = JointState()
             set_stamp(m, *stamp_of(d, last + 1, last))
             m.name, m.position = shaped_body(d, fill)
-            shaped_pub.publish(m)
+            shaped_pub.publish(corrupt(m, d))
             sent["shaped", kind] += 1
         if bad_sched is not None:
             m = Float64MultiArray()
@@ -562,12 +589,12 @@ def test_mixer_survives_malformed_commands(graph, tmp_path):
     state = {"last": wall_ns() - 10**9, "n_bad": 0}
     sent = collections.Counter()
 
-    def command(name, sec, nanosec, effort, names=("hub",)):
+    def command(name, sec, nanosec, effort, names=("hub",), defect=None):
         m = JointState()
         set_stamp(m, sec, nanosec)
         m.name = list(names)
         m.effort = effort
-        pubs[name].publish(m)
+        pubs[name].publish(corrupt(m, defect or {}))
 
     def send_good(fa, fb):
         ns = state["last"] + 1_000_000
@@ -594,7 +621,7 @@ def test_mixer_survives_malformed_commands(graph, tmp_path):
         last = state["last"]
         for name, (kind, d) in bad:
             names, effort = command_body(d, fill)
-            command(name, *stamp_of(d, last + 1, last), effort, names)
+            command(name, *stamp_of(d, last + 1, last), effort, names, d)
             sent[f"{name}: {kind}"] += 1
         state["n_bad"] += len(bad)
         ns = send_good(fa, fb)
@@ -669,12 +696,12 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
     state = {"last": None, "n_bad": 0, "sign": 1.0, "from": 0}
     sent = collections.Counter()
 
-    def command(sec, nanosec, effort, names=("hub",)):
+    def command(sec, nanosec, effort, names=("hub",), defect=None):
         m = JointState()
         set_stamp(m, sec, nanosec)
         m.name = list(names)
         m.effort = effort
-        pub.publish(m)
+        pub.publish(corrupt(m, defect or {}))
 
     def send_good(v):
         state["from"] = len(samples)
@@ -698,7 +725,7 @@ def test_plant_survives_malformed_commands(graph, tmp_path):
         last = state["last"] if state["last"] is not None else samples[0][0]
         for kind, d in bad:
             names, effort = command_body(d, fill)
-            command(*stamp_of(d, samples[-1][0], last), effort, names)
+            command(*stamp_of(d, samples[-1][0], last), effort, names, d)
             sent[kind] += 1
         state["n_bad"] += len(bad)
         state["sign"] = -state["sign"]
@@ -767,7 +794,7 @@ def test_reference_survives_malformed_samples(graph, tmp_path):
             set_stamp(m, *stamp_of(d, last, last))
             b = sample_body(d, fill)
             m.name, m.position, m.velocity, m.effort = b["names"], b["pos"], b["vel"], b["effort"]
-            pub.publish(m)
+            pub.publish(corrupt(m, d))
             sent[kind] += 1
         state["n_bad"] += len(bad)
         fut = ping.call_async(GetParameters.Request(names=["start_delay"]))
