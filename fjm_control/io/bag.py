@@ -275,7 +275,9 @@ class BagRun:
 def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
     """Read an fjm run from a rosbag2 directory (MCAP or sqlite3, any writer).
 
-    ``distro`` names the message definitions used when a bag carries none of its own."""
+    ``distro`` names the message definitions used when a bag carries none of its own. A directory
+    named ``*.bag`` is read as the rosbag2 bag it is (rosbags' ``AnyReader`` takes every path
+    with that suffix for a ROS 1 bag file)."""
     from rosbags.highlevel import AnyReader, AnyReaderError
 
     path = pathlib.Path(path)
@@ -295,6 +297,10 @@ def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
     duplicates = 0
     try:
         reader = AnyReader([path], default_typestore=_typestore(distro))
+        if not reader.is2:
+            from rosbags.rosbag2 import Reader as Rosbag2Reader
+
+            reader.is2, reader.readers = True, [Rosbag2Reader(path)]
         reader.open()
     except (AnyReaderError, OSError, KeyError, ValueError) as exc:
         raise BagError(f"cannot open bag {path}: {exc}") from exc

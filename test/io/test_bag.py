@@ -48,6 +48,16 @@ def test_round_trip_is_exact_and_metadata_counts_messages(tmp_path, offline, sto
     assert qos["topic_metadata"]["offered_qos_profiles"][0]["durability"] == "transient_local"
 
 
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_bag_directory_named_dot_bag_is_read_as_rosbag2(tmp_path, offline, storage):
+    """rosbags' AnyReader takes any path ending in .bag for a ROS 1 bag file."""
+    bag = tmp_path / "run.bag"
+    write_run(bag, offline, storage=storage)
+    r = read_bag(bag)
+    assert r.storage == storage and r.scheme == "pd_flc_flc"
+    np.testing.assert_array_equal(r.joints.values[:, :4], offline.x)
+
+
 def test_cdr_equals_the_library_serialisation_of_the_same_message(tmp_path):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
