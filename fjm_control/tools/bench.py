@@ -142,8 +142,10 @@ QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, of
 
 PARTS = ("core", "graph", "stalls", "link", "recorded", "hops")
 """What ``--only`` selects: (a)-(b), (c)-(e), (f), (g), (h), (i)."""
-HOP_CASES: dict[str, dict] = {"separate": {}, "separate_bag": {"bag": True}}
-"""Part (i)'s traced runs (:func:`_live` settings)."""
+HOP_CASES: dict[str, dict] = {"separate": {}, "separate_bag": {"bag": True}, "composed": {"composed": True},
+                              "composed_bag": {"composed": True, "bag": True}}
+"""Part (i)'s traced runs (:func:`_live` settings): the two targets' configurations, with and
+without the recorder, whose deliveries show in the publish calls."""
 LOOP_READERS = (("plant_sim", (VOLTAGE_CMD,)), ("pd_flc", (JOINT_STATES,)), ("nc_flc", (JOINT_STATES,)),
                 ("mixer", (CMD_PREFIX + "pd_flc", CMD_PREFIX + "nc_flc")))
 """The loop's readers of the bench's scheme: (node, topics)."""

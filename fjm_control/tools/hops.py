@@ -109,13 +109,13 @@ def hops_table(res: dict) -> list[str]:
     names = list(res)
     lines = ["Hop budget, PD-FLC-FLC primary path plant -> pd_flc -> mixer -> plant (us: p50 / p99 / "
              "mean over the samples in the total's top 1 %; publish calls are inside the segment after them)",
-             "  " + f"{'segment':<16}" + "".join(f" {n:>28}" for n in names)]
+             "  " + f"{'segment':<16}" + "".join(f" {n:>22}" for n in names)]
     order = [name for name, _, _ in PATH] + ["total"] + [name for name, _ in CALLS]
     for seg in order:
         cells = []
         for n in names:
             r = (res[n]["budget"].get("segments") or {}).get(seg)
-            cells.append(f" {'-':>28}" if r is None else f" {r['p50']:>8.0f} / {r['p99']:>7.0f} / {r['tail']:>7.0f}")
+            cells.append(f" {'-':>22}" if r is None else f" {r['p50']:>6.0f} /{r['p99']:>6.0f} /{r['tail']:>6.0f}")
         lines.append(f"  {seg:<16}" + "".join(cells))
-    lines.append("  " + f"{'samples':<16}" + "".join(f" {res[n]['budget'].get('samples', 0):>28}" for n in names))
+    lines.append("  " + f"{'samples':<16}" + "".join(f" {res[n]['budget'].get('samples', 0):>22}" for n in names))
     return lines
