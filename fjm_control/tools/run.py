@@ -24,7 +24,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -192,14 +192,13 @@ def node_args(node: str, spec: RunSpec, logdir: pathlib.Path, overrides: dict[st
 
 def composed_args(spec: RunSpec, logdir: pathlib.Path, nodes: tuple[str, ...] | None = None) -> list[str]:
     """Arguments of the ``composed`` entry point: each node's settings prefixed with its name
-    (the plant waits for no bag recorder)."""
+    (with ``bag``, the plant waits for the recorder too, as in separate processes)."""
     nodes = nodes if nodes is not None else SCHEME_NODES[spec.scheme]
     args = ["--scheme", spec.scheme, "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(spec.params)]
     for extra in spec.extra_params:
         args += ["--params-file", str(extra)]
-    unrecorded = replace(spec, bag=None, storage="mcap")
     for node in nodes:
-        for k, v in node_sets(node, unrecorded, logdir).items():
+        for k, v in node_sets(node, spec, logdir).items():
             args += ["-p", f"{node}:{k}:={v}"]
     return args
 
@@ -302,6 +301,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
+    from fjm_control.core.cdr import decode_joint_state
     from fjm_control.core.messages import BadMessage, read_joint_sample, read_schedule, read_stamp
     from fjm_control.core.topics import JOINT_STATES, REFERENCE
     from fjm_control.ros.qos import LATCHED_QOS, RUN_RECORDER_QOS
@@ -310,8 +310,9 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     rclpy.init(args=["fjm_run"])
     node = rclpy.create_node("fjm_run_recorder")
 
-    def on_js(msg: JointState) -> None:
+    def on_js(data: bytes) -> None:
         try:
+            msg = decode_joint_state(data)
             rec.add(read_stamp(msg.header.stamp), read_joint_sample(msg))
         except BadMessage:
             pass
@@ -323,7 +324,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
         on_tick(None)
         return stop_when(rec) or time.monotonic() - start >= timeout
 
-    node.create_subscription(JointState, JOINT_STATES, on_js, RUN_RECORDER_QOS)
+    node.create_subscription(JointState, JOINT_STATES, on_js, RUN_RECORDER_QOS, raw=True)
     node.create_subscription(Float64MultiArray, REFERENCE, on_ref, LATCHED_QOS)
     start = time.monotonic()
     interrupted: list[int] = []

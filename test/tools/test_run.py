@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import pathlib
+from dataclasses import replace
 
 import pytest
 
@@ -58,14 +59,17 @@ def test_an_invalid_spec_is_exit_code_2(capsys):
     assert capsys.readouterr().err == "fjm run: rate must be in [1, 20000] Hz, got 0.0\n"
 
 
-def test_the_recorder_reads_no_extra_parameter_files_and_composed_plants_wait_for_no_recorder(tmp_path):
+def test_the_recorder_reads_no_extra_parameter_files_and_every_plant_waits_for_it(tmp_path):
+    """A composed plant that did not wait for the recorder lost its first 68-142 samples from the
+    bag in two of four 5 s runs."""
     extra = tmp_path / "x.yaml"
     extra.write_text("")
     spec = RunSpec("pd_flc", 1.0, bag=tmp_path / "bag", extra_params=(extra,))
     assert str(extra) in node_args("plant_sim", spec, tmp_path)
     assert str(extra) not in node_args("recorder", spec, tmp_path)
     assert "wait_for_subscribers:=4" in node_args("plant_sim", spec, tmp_path)
-    assert "plant_sim:wait_for_subscribers:=3" in composed_args(spec, tmp_path)
+    assert "plant_sim:wait_for_subscribers:=4" in composed_args(spec, tmp_path)
+    assert "plant_sim:wait_for_subscribers:=3" in composed_args(replace(spec, bag=None), tmp_path)
     assert not any(a.startswith("niceness") for a in node_args("recorder", spec, tmp_path))
     niced = RunSpec("pd_flc", 1.0, bag=tmp_path / "bag", recorder_niceness=10)
     assert "niceness:=10" in node_args("recorder", niced, tmp_path)
