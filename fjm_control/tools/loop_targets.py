@@ -144,15 +144,21 @@ def _busy_met(g: dict) -> bool:
     return g["rate_hz"] >= 995.0 and _lat(g, "max") < _margin_us()
 
 
-def _graph_row(variant: str, text: Callable[[dict], str], met: Callable[[dict], bool]):
-    """A row judged on ``variant`` (``fjm run``'s defaults), with ``<variant>_normal`` (the same at
-    normal priority, the settings before session 15) beside it when the run measured it."""
+BEFORE = (("_normal", "normal priority"),)
+"""The earlier settings a row prints beside its own: (variant suffix, what it is). ``_normal``:
+normal priority, the default before session 15."""
+
+
+def _graph_row(variant: str, text: Callable[[dict], str], met: Callable[[dict], bool],
+               before: tuple[tuple[str, str], ...] = BEFORE):
+    """A row judged on ``variant`` (``fjm run``'s defaults), with each of ``before``'s variants of
+    it beside when the run measured them."""
     def measure(res: dict) -> tuple[str, bool | None]:
         g = _variant(res, variant)
         if g is None:
             return "-", None
-        before = _variant(res, variant + "_normal")
-        beside = f" (normal priority: {text(before)})" if before is not None else ""
+        beside = "".join(f" ({what}: {text(b)})" for suffix, what in before
+                         if (b := _variant(res, variant + suffix)) is not None)
         return text(g) + beside, met(g)
     return measure
 
@@ -181,7 +187,9 @@ TARGETS: tuple[Target, ...] = (
            _graph_row("separate_bag", _recorder_text, _recorder_met)),
     Target("separate processes", "p99 <= 0.5 ms, jitter p99 <= 50 us, stale 0",
            _graph_row("separate", _separate_text, _separate_met)),
-    Target("composed + recorder", "p99 <= 0.3 ms", _graph_row("composed_bag", _composed_text, _composed_met)),
+    Target("composed + recorder", "p99 <= 0.3 ms",
+           _graph_row("composed_bag", _composed_text, _composed_met,
+                      BEFORE + (("_sync", "synchronous publication, the default before session 16"),))),
     Target("separate + recorder, two busy loops", "rate >= 995 Hz, max below the margin",
            _graph_row("separate_bag_busy", _busy_text, _busy_met)),
     Target("kill -9 across the nodes", "0 stalls over 50 ms (fjm run's transport)", _kill_row),

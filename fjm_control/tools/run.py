@@ -126,7 +126,8 @@ class RunSpec:
     the last CPU and every other node on the rest; ``plant="external"`` starts no plant: the
     controllers run against whatever already publishes the joint states (``fjm_driver`` on a rig, a
     third-party driver); ``transport``: see :data:`TRANSPORTS`; ``recorder_niceness`` sets the
-    recorder's ``niceness`` (0-19; None keeps its default)."""
+    recorder's ``niceness`` (0-19; None keeps its default); ``publication``: Fast DDS's
+    publication mode in every node (:data:`PUBLICATION_MODES`; None: :func:`publication_choice`'s)."""
 
     scheme: str
     duration: float
@@ -145,6 +146,7 @@ class RunSpec:
     pin: bool = False
     transport: str | None = None
     recorder_niceness: int | None = None
+    publication: str | None = None
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -175,6 +177,8 @@ class RunSpec:
         if self.recorder_niceness is not None and not (type(self.recorder_niceness) is int
                                                        and 0 <= self.recorder_niceness <= 19):
             raise ValueError(f"recorder niceness must be an integer in [0, 19], got {self.recorder_niceness!r}")
+        if self.publication is not None and self.publication not in PUBLICATION_MODES:
+            raise ValueError(f"publication must be one of {', '.join(PUBLICATION_MODES)}, got {self.publication!r}")
         if self.rate_hz is not None and not (1.0 <= self.rate_hz <= 20000.0):
             raise ValueError(f"rate must be in [1, 20000] Hz, got {self.rate_hz!r}")
 
@@ -435,6 +439,30 @@ def ros_env(transport: str | None = None) -> dict[str, str]:
     return env
 
 
+PUBLICATION_ENV = "RMW_FASTRTPS_PUBLICATION_MODE"
+"""rmw_fastrtps's variable for the publication mode of every writer of a process."""
+PUBLICATION_MODES = ("synchronous", "asynchronous")
+"""``--publication``: a writer sends to every reader inside ``publish`` (synchronous), or queues
+the sample for Fast DDS's asynchronous thread, which sends it (asynchronous)."""
+
+
+def publication_choice(asked: str | None, composed: bool, environ: dict[str, str]) -> tuple[str, str]:
+    """The publication mode of a run's nodes, and why. ``asked`` (``--publication``) decides when
+    given, then a :data:`PUBLICATION_ENV` the caller set; by default a composed run publishes
+    asynchronously (its loop's hops stay in the process, and the sends to other processes, the
+    recorder and this one, leave the loop's thread: composed + recorder p99 0.57 against 0.76-0.86 ms,
+    docs/performance.md "Session 16") and separate processes synchronously (every hop crosses
+    processes, and the asynchronous thread's wake-up was a cost: p99 1.07-1.28 against 0.80-1.31 ms)."""
+    if asked is not None:
+        return asked, "--publication"
+    given = environ.get(PUBLICATION_ENV, "").strip().lower()
+    if given:
+        return given, f"{PUBLICATION_ENV} of the environment"
+    if composed:
+        return "asynchronous", "default for composed"
+    return "synchronous", "default for separate processes"
+
+
 MIN_SAMPLES = 10
 """The fewest recorded samples ``fjm run`` computes metrics on."""
 
@@ -517,6 +545,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     shm_before = shm_entries()
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
     rt_on, rt_why = realtime_choice(spec.realtime, lockstep)
+    pub_mode, pub_why = publication_choice(spec.publication, spec.composed, env)
+    env[PUBLICATION_ENV] = pub_mode.upper()
     gc_mode = spec.gc_mode if spec.gc_mode is not None else "normal"
     n_expected = int(round(duration * rate)) + 1
 
@@ -547,7 +577,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                 procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
                                                start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
-            f"nodes {', '.join(procs)}; SCHED_FIFO {'on' if rt_on else 'off'}: {rt_why}; logs in {logdir}")
+            f"nodes {', '.join(procs)}; SCHED_FIFO {'on' if rt_on else 'off'}: {rt_why}; "
+            f"{pub_mode} publication: {pub_why}; logs in {logdir}")
 
     def done(r: Recording) -> bool:
         if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed")):
@@ -616,6 +647,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                       "domain_id": int(env["ROS_DOMAIN_ID"]),
                       "fastdds_profile": env["FASTDDS_DEFAULT_PROFILES_FILE"],
                       "realtime": {"on": rt_on, "why": rt_why, "gc": gc_mode},
+                      "publication": {"mode": pub_mode, "why": pub_why},
                       "logs": str(logdir)}}
     if lockstep:
         result["run"]["speed_x_realtime"] = duration / wall
@@ -720,13 +752,16 @@ def main(argv: list[str] | None = None) -> int:
                     help="Fast DDS transport: udp (UDP on loopback only, config/fastdds_udp_loopback.xml) or "
                          "shm (Fast DDS's default: shared memory + UDP); default: udp, or the profile "
                          "FASTDDS_DEFAULT_PROFILES_FILE names")
+    ap.add_argument("--publication", choices=PUBLICATION_MODES, default=None,
+                    help="Fast DDS publication mode of every node; default: asynchronous with --composed, "
+                         f"synchronous otherwise, unless {PUBLICATION_ENV} is set")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print
     try:
         spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
-                       transport=a.transport)
+                       transport=a.transport, publication=a.publication)
         with bar(spec.duration, "fjm run", enabled=not a.json, unit="s") as shown:
             result = run(spec, log if a.json else shown.write, progress=lambda s: shown.update(s - shown.n))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:

@@ -16,6 +16,7 @@ from rosgraph import env_for, new_domain
 def test_composed_lockstep_equals_the_offline_loop(scheme, tmp_path, monkeypatch):
     for k, v in env_for(new_domain(), tmp_path).items():
         monkeypatch.setenv(k, v)
+    monkeypatch.delenv(fjm_run.PUBLICATION_ENV, raising=False)
     res = fjm_run.run(fjm_run.RunSpec(scheme, 2.0, True, out=tmp_path, composed=True), log=lambda s: None)
     rec = np.load(tmp_path / f"{scheme}.npz")
     k = rec["stamp_ns"] // 1_000_000
@@ -28,6 +29,7 @@ def test_composed_lockstep_equals_the_offline_loop(scheme, tmp_path, monkeypatch
     assert np.abs(rec["data"][:, 1] - ref.alpha[k]).max() == 0.0
     assert set(res["run"]["cpu_pct"]) <= {"composed"}
     assert res["run"]["realtime"] == {"on": False, "why": "lock-step (sim time)", "gc": "normal"}
+    assert res["run"]["publication"] == {"mode": "asynchronous", "why": "default for composed"}
 
 
 def test_composed_refuses_unknown_nodes():

@@ -157,3 +157,13 @@ def test_a_live_run_cut_short_is_reported_not_raised(monkeypatch, tmp_path):
     assert g["samples"] == 0 and g["response"] == {} and g["short"] == f"recorded only 0 samples; logs in {tmp_path}"
     lines = bench.side_by_side_table({"separate_bag": [g]}, 1.0)
     assert lines[-1].split() == ["recorded", "only", "0", "samples;", "logs", "in", str(tmp_path)]
+
+
+def test_composed_with_a_recorder_prints_synchronous_publication_beside():
+    res = {"variants": {"composed_bag": variant(p99=250.0), "composed_bag_normal": variant(p99=700.0),
+                        "composed_bag_sync": variant(p99=600.0)}}
+    line = next(x for x in targets_table(res) if "composed + recorder" in x)
+    assert line[41:45].strip() == "yes"
+    own, normal, sync = line.split(" (")
+    assert "p99 250 us" in own and "normal priority: p99 700 us" in normal
+    assert sync.startswith("synchronous publication, the default before session 16: p99 600 us")

@@ -8,7 +8,8 @@ import pytest
 import numpy as np
 
 from fjm_control.tools.run import (LOCKSTEP_ACK_WAIT_S, LOCKSTEP_STARTUP_S, LOCKSTEP_TIMEOUT_S, RunSpec, composed_args,
-                                   config_file, lockstep_faults, main, node_args)
+                                   PUBLICATION_ENV, config_file, lockstep_faults, main, node_args,
+                                   publication_choice)
 
 
 def test_the_spec_resolves_the_schemes_parameter_file():
@@ -28,6 +29,7 @@ def test_the_spec_resolves_the_schemes_parameter_file():
     ({"rate_hz": 0.5}, r"rate must be in \[1, 20000\] Hz, got 0.5"),
     ({"recorder_niceness": 20}, r"recorder niceness must be an integer in \[0, 19\], got 20"),
     ({"recorder_niceness": 1.5}, r"recorder niceness must be an integer in \[0, 19\], got 1.5"),
+    ({"publication": "auto"}, "publication must be one of synchronous, asynchronous, got 'auto'"),
 ])
 def test_the_spec_refuses_what_run_cannot_do(kw, message):
     with pytest.raises(ValueError, match=message):
@@ -227,3 +229,15 @@ def test_each_node_gets_its_priority_and_the_gc_mode_only_when_asked():
     assert realtime_env("pd_flc", False, "normal") == {}
     assert realtime_env("mixer", False, "off") == {GC_ENV: "off"}
     assert realtime_env("mixer", True, "normal", pin=True)[ENV].startswith("50:")
+
+
+@pytest.mark.parametrize("asked, composed, environ, want", [
+    (None, True, {}, ("asynchronous", "default for composed")),
+    (None, False, {}, ("synchronous", "default for separate processes")),
+    ("synchronous", True, {PUBLICATION_ENV: "ASYNCHRONOUS"}, ("synchronous", "--publication")),
+    (None, True, {PUBLICATION_ENV: "SYNCHRONOUS"}, ("synchronous", f"{PUBLICATION_ENV} of the environment")),
+    (None, False, {PUBLICATION_ENV: " Auto "}, ("auto", f"{PUBLICATION_ENV} of the environment")),
+    (None, False, {PUBLICATION_ENV: ""}, ("synchronous", "default for separate processes")),
+])
+def test_the_publication_mode_is_asked_inherited_or_chosen_by_configuration(asked, composed, environ, want):
+    assert publication_choice(asked, composed, environ) == want
