@@ -651,7 +651,7 @@ def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]
              f"(latency us; jitter: |tick interval - period| us; stale and late of the samples)",
              f"  {'configuration':<28} {'round':>5} {'lat p50':>7} {'p99':>7} {'max':>7} {'jit p99':>7} "
              f"{'rate Hz':>8} "
-             f"{'stale':>6} {'late':>6} {'samples':>7} {'OS %':>6} {'bag lost':>8}"]
+             f"{'stale':>6} {'late':>6} {'samples':>7} {'oversh %':>8} {'bag lost':>8}"]
     for name, runs in rows.items():
         for k, g in enumerate(runs, 1):
             bag = (g.get("bag") or {}).get("joint_states_missing")
@@ -660,7 +660,7 @@ def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]
             lines.append(f"  {name:<28} {k:>5} {_pcts(g['latency_us'])} {jit:>7.0f} "
                          f"{g['rate_hz'] or float('nan'):>8.1f} "
                          f"{_int(g['stale_samples']):>6} {_int(g['late_samples']):>6} {_int(g['samples']):>7} "
-                         f"{over if over is not None else float('nan'):>6.1f} {_int(bag):>8}")
+                         f"{over if over is not None else float('nan'):>8.1f} {_int(bag):>8}")
             if g.get("short"):
                 lines.append(f"  {'':<28} {'':>5} {g['short']}")
     return lines
