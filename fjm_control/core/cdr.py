@@ -40,6 +40,8 @@ remaining bytes cannot hold."""
 _U32 = {o: struct.Struct(o + "I") for o in "<>"}
 _STAMP = {o: struct.Struct(o + "iI") for o in "<>"}
 _DOUBLES: dict[tuple[str, int], struct.Struct] = {}
+_CACHED_LENGTHS = 64
+"""Array lengths up to this keep their ``struct`` format (a stream of odd lengths grows nothing)."""
 _ONE = struct.Struct("<d")
 
 
@@ -71,7 +73,9 @@ class JointStateData(NamedTuple):
 def _doubles(order: str, n: int) -> struct.Struct:
     s = _DOUBLES.get((order, n))
     if s is None:
-        s = _DOUBLES[(order, n)] = struct.Struct(f"{order}{n}d")
+        s = struct.Struct(f"{order}{n}d")
+        if n <= _CACHED_LENGTHS:
+            _DOUBLES[(order, n)] = s
     return s
 
 
