@@ -126,6 +126,17 @@ def decode_joint_state(data: bytes) -> JointStateData:
     return JointStateData(Header(Stamp(sec, nanosec), frame_id), tuple(names), *arrays)
 
 
+def _stamped(template: bytes, sec: int, nanosec: int) -> bytearray:
+    """A copy of a writer's ``template`` with the stamp written in; ValueError for a stamp outside
+    ``builtin_interfaces/Time``."""
+    buf = bytearray(template)
+    try:
+        _STAMP["<"].pack_into(buf, 4, sec, nanosec)
+    except struct.error as exc:
+        raise ValueError(f"stamp ({sec}, {nanosec}): {exc}") from None
+    return buf
+
+
 class JointStateWriter:
     """Serialised JointStates of one layout: the names and each array's length fixed at
     construction, the stamp and the values given per message (:meth:`pack`)."""
@@ -160,19 +171,16 @@ class JointStateWriter:
             buf.extend(_U32["<"].pack(n))
             if n:
                 pad(8)
-                self._arrays.append((len(buf), _doubles("<", n)))
-                buf.extend(bytes(8 * n))
-            else:
-                self._arrays.append((len(buf), _doubles("<", 0)))
+            self._arrays.append((len(buf), _doubles("<", n)))
+            buf.extend(bytes(8 * n))
         self._template = bytes(buf)
 
     def pack(self, sec: int, nanosec: int, position: Sequence[float] = (), velocity: Sequence[float] = (),
              effort: Sequence[float] = ()) -> bytes:
         """The message stamped ``sec``, ``nanosec`` with these values; ValueError for a stamp outside
         ``builtin_interfaces/Time`` or an array of another length than the layout's."""
-        buf = bytearray(self._template)
+        buf = _stamped(self._template, sec, nanosec)
         try:
-            _STAMP["<"].pack_into(buf, 4, sec, nanosec)
             for (at, s), values in zip(self._arrays, (position, velocity, effort)):
                 s.pack_into(buf, at, *values)
         except struct.error as exc:
@@ -197,11 +205,7 @@ class HubWriter:
     def pack(self, sec: int, nanosec: int, value: float) -> bytes:
         """The message stamped ``sec``, ``nanosec`` carrying ``value``; ValueError for a stamp
         outside ``builtin_interfaces/Time``."""
-        buf = bytearray(self._template)
-        try:
-            _STAMP["<"].pack_into(buf, 4, sec, nanosec)
-        except struct.error as exc:
-            raise ValueError(f"stamp ({sec}, {nanosec}): {exc}") from None
+        buf = _stamped(self._template, sec, nanosec)
         _ONE.pack_into(buf, self._at, value)
         return bytes(buf)
 
