@@ -69,11 +69,16 @@ rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.
 (:mod:`fjm_control.tools.hops`): ``hops.<case>.budget.segments.<segment>.{p50,p99,tail}`` (µs),
 ``hops.<case>.loop`` (the loop figures of (c)).
 
+(j) This machine's floors, with nothing of the loop's work in them (:mod:`fjm_control.tools.floors`):
+``floors.sleeper.jitter_us`` (a bare 1 kHz sleeper at the plant's priority),
+``floors.ring_{separate,composed}.{latency_us,sent,returned}`` (three nodes forwarding bytes
+round a ring of topics with the loop's settings), run right after (c)-(e).
+
 Then issue 10's targets beside what the run measured (:data:`fjm_control.tools.loop_targets.TARGETS`).
 The live configurations with a recorder (``*_bag``) add ``bag`` (``fjm run``'s bag summary);
 ``separate_bag_busy`` runs beside two ``yes > /dev/null`` at normal priority.
 ``--only PART,...`` runs some parts: ``core`` (a, b), ``graph`` (c-e), ``stalls``, ``link``,
-``recorded``, ``hops``.
+``recorded``, ``hops``, ``floors``.
 """
 
 from __future__ import annotations
@@ -98,6 +103,7 @@ from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 from fjm_control.tools.loop_targets import (GRAPH_SCHEME, RECORDED_S, bench_recorded, recorded_table,
                                             targets_table)
+from fjm_control.tools.floors import CASES as FLOOR_CASES, bench_floors, floors_table
 from fjm_control.tools.hops import bench_hops, hops_table
 from fjm_control.tools.progress import bar
 from fjm_control.tools.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
@@ -124,6 +130,7 @@ class Settings:
     link_delays_ms: tuple[float, ...] = (0.0, 2.0, 4.0, 6.0, 8.0)
     recorded_runs: int = 20
     hops_s: float = 30.0
+    floors_s: float = 30.0
 
 
 FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, offline_repeats=3,
@@ -139,10 +146,11 @@ FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, o
                                                       "composed_bag_sync"), stall_kills=20)
 QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
                  graph_s=3.0, scale_s=2.0, variants=("separate", "separate_bag", "composed"), stall_kills=4,
-                 link_s=2.0, link_delays_ms=(4.0,), recorded_runs=1, hops_s=3.0)
+                 link_s=2.0, link_delays_ms=(4.0,), recorded_runs=1, hops_s=3.0,
+                 floors_s=3.0)
 
-PARTS = ("core", "graph", "stalls", "link", "recorded", "hops")
-"""What ``--only`` selects: (a)-(b), (c)-(e), (f), (g), (h), (i)."""
+PARTS = ("core", "graph", "floors", "stalls", "link", "recorded", "hops")
+"""What ``--only`` selects: (a)-(b), (c)-(e), (j), (f), (g), (h), (i), in the order they run."""
 HOP_CASES: dict[str, dict] = {"separate": {}, "separate_bag": {"bag": True}, "composed": {"composed": True},
                               "composed_bag": {"composed": True, "bag": True}}
 """Part (i)'s traced runs (:func:`_live` settings): the two targets' configurations, with and
@@ -511,7 +519,9 @@ def report(res: dict) -> str:
         lines += ["", *recorded_table(res["recorded"])]
     if "hops" in res:
         lines += ["", *hops_table(res["hops"])]
-    if "variants" in res or "recorded" in res:
+    if "floors" in res:
+        lines += ["", *floors_table(res["floors"])]
+    if "variants" in res or "recorded" in res or "floors" in res:
         lines += ["", *targets_table(res)]
     return "\n".join(lines).lstrip("\n")
 
@@ -527,7 +537,7 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
         raise ValueError(f"unknown bench part(s) {', '.join(sorted(unknown))}; known: {', '.join(PARTS)}")
     if not live:
         if only is not None and parts - {"core"}:
-            raise ValueError("the graph, stalls, link, recorded and hops parts are live ROS graphs: they need live")
+            raise ValueError("the graph, floors, stalls, link, recorded and hops parts are live: they need live")
         parts = frozenset({"core"})
     cfg = QUICK if quick else FULL
     t0 = time.perf_counter()
@@ -544,6 +554,8 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
         planned += len(SCHEMES) * cfg.recorded_runs * (RECORDED_S + LIVE_OVERHEAD_S)
     if "hops" in parts:
         planned += len(HOP_CASES) * (cfg.hops_s + LIVE_OVERHEAD_S)
+    if "floors" in parts:
+        planned += len(FLOOR_CASES) * (cfg.floors_s + LIVE_OVERHEAD_S)
     with bar(round(planned), "fjm bench", enabled=show_progress, unit="s") as progress:
         res = {"settings": {**cfg.__dict__, "quick": quick, "sizes": list(SIZES), "parts": sorted(parts),
                             "machine": machine()}}
@@ -556,6 +568,8 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
             res["graph"] = res["variants"]["separate"]
             res["composed"] = res["variants"]["composed"]
             res["scaling"] = bench_scaling(cfg, progress.update)
+        if "floors" in parts:
+            res["floors"] = bench_floors(cfg.floors_s, lambda: progress.update(cfg.floors_s + LIVE_OVERHEAD_S))
         if "stalls" in parts:
             res["stalls"] = bench_stalls(cfg.stall_kills, progress.update)
         if "link" in parts:
@@ -680,7 +694,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", type=_parts, default=None, metavar="PART[,PART]",
                         help=f"only these parts: {', '.join(PARTS)} (core: fuzzy engine and offline loop; "
                              "graph: live configurations and scaling; stalls: kill -9 per transport; link: "
-                             "two hosts, root; recorded: recorded runs of every scheme; hops: the hop budget)")
+                             "two hosts, root; recorded: recorded runs of every scheme; hops: the hop budget; "
+                             "floors: the machine's latency and jitter floors)")
     parser.add_argument("--stalls-only", action="store_true",
                         help="= --only stalls (about 4.5 min, --quick 1.5 min)")
     parser.add_argument("--link-only", action="store_true",

@@ -81,11 +81,13 @@ def recorded_table(res: dict, duration: float = RECORDED_S) -> list[str]:
 @dataclasses.dataclass(frozen=True)
 class Target:
     """One row of issue 10's targets: ``case`` as printed, ``target`` as text, ``measure(res)``
-    -> (measured text, met: True/False, or None when the run did not measure it)."""
+    -> (measured text, met: True/False, or None when the run did not measure it); ``floor(res)``: the
+    same run's floor under the target (part (j), :mod:`fjm_control.tools.floors`), or None."""
 
     case: str
     target: str
     measure: Callable[[dict], tuple[str, bool | None]]
+    floor: Callable[[dict], str | None] = lambda res: None
 
 
 def _variant(res: dict, name: str) -> dict | None:
@@ -163,6 +165,21 @@ def _graph_row(variant: str, text: Callable[[dict], str], met: Callable[[dict], 
     return measure
 
 
+def _floor(case: str, key: str, what: str) -> Callable[[dict], str | None]:
+    """The p99 of part (j)'s ``case`` (``key``: ``latency_us`` or ``jitter_us``) as floor text."""
+    def floor(res: dict) -> str | None:
+        p = ((res.get("floors") or {}).get(case) or {}).get(key)
+        return None if not p else f"{what} p99 {p['p99']:.0f} us"
+    return floor
+
+
+def _floors(*parts: Callable[[dict], str | None]) -> Callable[[dict], str | None]:
+    def floor(res: dict) -> str | None:
+        texts = [t for part in parts if (t := part(res)) is not None]
+        return ", ".join(texts) if texts else None
+    return floor
+
+
 def _kill_row(res: dict) -> tuple[str, bool | None]:
     st = res.get("stalls")
     if not st:
@@ -186,10 +203,13 @@ TARGETS: tuple[Target, ...] = (
            "rate >= 999 Hz, p99 <= 1 ms, max below the margin, late <= 1 %, stale 0, bag complete",
            _graph_row("separate_bag", _recorder_text, _recorder_met)),
     Target("separate processes", "p99 <= 0.5 ms, jitter p99 <= 50 us, stale 0",
-           _graph_row("separate", _separate_text, _separate_met)),
+           _graph_row("separate", _separate_text, _separate_met),
+           _floors(_floor("ring_separate", "latency_us", "bare ring of three processes"),
+                   _floor("sleeper", "jitter_us", "bare sleeper's jitter"))),
     Target("composed + recorder", "p99 <= 0.3 ms",
            _graph_row("composed_bag", _composed_text, _composed_met,
-                      BEFORE + (("_sync", "synchronous publication, the default before session 16"),))),
+                      BEFORE + (("_sync", "synchronous publication, the default before session 16"),)),
+           _floor("ring_composed", "latency_us", "bare ring of three nodes in one process, no recorder")),
     Target("separate + recorder, two busy loops", "rate >= 995 Hz, max below the margin",
            _graph_row("separate_bag_busy", _busy_text, _busy_met)),
     Target("kill -9 across the nodes", "0 stalls over 50 ms (fjm run's transport)", _kill_row),
@@ -206,5 +226,7 @@ def targets_table(res: dict) -> list[str]:
     for t in TARGETS:
         text, met = t.measure(res)
         flag = "-" if met is None else "yes" if met else "NO"
-        lines.append(f"  {t.case:<38} {flag:<4} {text}  [{t.target}]")
+        floor = t.floor(res)
+        lines.append(f"  {t.case:<38} {flag:<4} {text}  [{t.target}]"
+                     + (f"  {{floor here: {floor}}}" if floor is not None else ""))
     return lines

@@ -1,0 +1,300 @@
+"""``fjm bench`` part (j): this machine's floors under the live loop's latency and jitter targets.
+
+Two measurements with nothing of the loop's work in them, run with the loop's own settings
+(executor, QoS, Fast DDS profile, publication mode, SCHED_FIFO priorities):
+
+* ``sleeper``: one thread at the plant's priority sleeping to absolute deadlines on a 1 kHz
+  grid, the plant's :class:`~fjm_plant_sim.clock.SampleClock` with nothing to call. Its
+  ``jitter_us`` (|tick interval - period|, µs) is the least period jitter a plant can have here.
+* ``ring``: :data:`LOOP_CHAIN`'s three nodes pass a command-sized ``JointState`` round a ring of
+  topics, each forwarding the bytes it receives unchanged (raw subscription, a loop reader's QoS,
+  the writer's :data:`~fjm_control.ros.qos.PUBLISH_QOS`). The first sends one at every tick of a
+  SampleClock, as the plant publishes a sample, and times its return: ``latency_us`` is the
+  latency of the loop's three hops plant -> pd_flc -> mixer -> plant without the controllers'
+  and the plant's work. ``separate``: one process per node (priorities of the nodes whose place
+  they take); ``composed``: the three in one process on one executor.
+
+The messages sent in the first :data:`WARM_S` s after the first return are not counted; then
+``sent`` counts those sent over ``seconds`` s and ``returned`` those of them that came back (the
+ring's readers are one deep, as the loop's: a node that fell behind forwards the newest). The ring
+ends when a message sent after that window returns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import time
+from typing import Callable
+
+import numpy as np
+
+from fjm_control.core.cdr import HubWriter, decode_joint_state
+from fjm_control.core.graph import EXECUTABLES
+from fjm_control.ros.realtime import ENV as REALTIME_ENV
+
+LOOP_CHAIN = ("plant_sim", "pd_flc", "mixer")
+"""The loop's hops the ring stands for; each ring node takes the SCHED_FIFO priority of its node."""
+WARM_S = 1.0
+"""s after the first return that the ring does not count."""
+START_TIMEOUT_S = 30.0
+"""s the first ring node waits for its message to come back before it gives up."""
+RING_TOPIC = "/fjm_floor/ring_{}"
+"""Topic of the ring's hop into node ``i``."""
+
+
+def percentiles(values_us: np.ndarray) -> dict[str, float] | None:
+    """``{"p50", "p99", "max"}`` of ``values_us``; None when empty."""
+    v = np.asarray(values_us, dtype=float)
+    if v.size == 0:
+        return None
+    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "max": float(v.max())}
+
+
+def jitter_us(ticks_s: np.ndarray, period_s: float) -> np.ndarray:
+    """|tick interval - period| in µs of the monotonic tick times ``ticks_s`` (s)."""
+    return np.abs(np.diff(np.asarray(ticks_s, dtype=float)) - period_s) * 1e6
+
+
+def sleep_ticks(seconds: float, period_s: float = 1e-3) -> np.ndarray:
+    """Monotonic times (s) of a thread woken at ``start + k * period_s`` for ``seconds`` s, in
+    the calling process's scheduling (a new thread inherits it)."""
+    import threading
+
+    n = max(2, int(round(seconds / period_s)))
+    ticks = np.empty(n)
+
+    def loop() -> None:
+        start = time.monotonic()
+        for k in range(n):
+            delay = start + (k + 1) * period_s - time.monotonic()
+            if delay > 0.0:
+                time.sleep(delay)
+            ticks[k] = time.monotonic()
+
+    t = threading.Thread(target=loop, name="fjm-floor-sleeper")
+    t.start()
+    t.join()
+    return ticks
+
+
+def ring_node_class():
+    """The ring's Node subclass (built on demand: this module imports no rclpy at import time)."""
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+
+    from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
+    from fjm_plant_sim.clock import SampleClock
+
+    class RingNode(Node):
+        """Node ``index`` of ``size``: forwards what arrives on its topic to the next node's; node 0
+        sends at 1 kHz and times the returns over ``seconds`` s, then is ``finished``."""
+
+        def __init__(self, index: int, size: int, seconds: float, out: str | None) -> None:
+            super().__init__(f"fjm_floor_ring_{index}")
+            self.index, self.size, self.seconds, self.out = index, size, seconds, out
+            self.finished = False
+            self.pub = self.create_publisher(JointState, RING_TOPIC.format((index + 1) % size), PUBLISH_QOS)
+            loop_reader(self, JointState, RING_TOPIC.format(index),
+                        self.on_return if index == 0 else self.pub.publish, raw=True)
+            if index == 0:
+                self._writer = HubWriter("effort")
+                self._latencies: list[int] = []
+                self._sent = 0
+                self._seq = 0
+                self._mismatch = 0
+                self._counting_from: int | None = None
+                self._end: int | None = None
+                self._sample_clock: SampleClock | None = None
+                self._t0_ns = time.monotonic_ns()
+                self._starter = self.create_timer(0.01, self.start)
+
+        def start(self) -> None:
+            if self.pub.get_subscription_count() < 1:
+                if time.monotonic_ns() - self._t0_ns > START_TIMEOUT_S * 1e9:
+                    raise RuntimeError(f"the ring's next node did not subscribe within {START_TIMEOUT_S:g} s")
+                return
+            self._starter.cancel()
+            self._sample_clock = SampleClock(self.send, 1e-3, "fjm-floor-ring").start()
+
+        def send(self) -> None:
+            now = time.monotonic_ns()
+            if self._counting_from is None and now - self._t0_ns > START_TIMEOUT_S * 1e9:
+                self.finished = True
+                return
+            self._seq += 1
+            if self._counting_from is not None and self._counting_from <= now < self._end:
+                self._sent += 1
+            self.pub.publish(self._writer.pack(*divmod(now, 1_000_000_000), float(self._seq)))
+
+        def on_return(self, data: bytes) -> None:
+            now = time.monotonic_ns()
+            msg = decode_joint_state(data)
+            sent = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            if len(msg.effort) != 1 or not 1 <= msg.effort[0] <= self._seq or msg.effort[0] % 1.0:
+                self._mismatch += 1
+            if self._counting_from is None:
+                self._counting_from = now + int(WARM_S * 1e9)
+                self._end = self._counting_from + int(self.seconds * 1e9)
+            if sent >= self._end:
+                self.finished = True
+            elif sent >= self._counting_from:
+                self._latencies.append(now - sent)
+
+        def on_exit(self) -> None:
+            if self.index != 0:
+                return
+            if self._sample_clock is not None:
+                self._sample_clock.stop()
+            lat = np.asarray(self._latencies, dtype=float) / 1e3
+            res = {"nodes": self.size, "seconds": self.seconds, "sent": self._sent, "returned": int(lat.size),
+                   "altered": self._mismatch, "latency_us": percentiles(lat),
+                   "started": self._counting_from is not None}
+            text = json.dumps(res)
+            if self.out:
+                pathlib.Path(self.out).write_text(text)
+            else:
+                print(text, flush=True)
+
+    return RingNode
+
+
+def _priority(name: str, realtime: bool) -> dict[str, str]:
+    return {REALTIME_ENV: str(EXECUTABLES[name].rt_priority)} if realtime else {}
+
+
+def _python(*args: str) -> list[str]:
+    return [sys.executable, "-m", "fjm_control.tools.floors", *args]
+
+
+def measure_sleeper(seconds: float, realtime: bool = True) -> dict:
+    """The sleeper in a process of its own at the plant's priority (``realtime``): its jitter."""
+    env = {**os.environ, **_priority("plant_sim", realtime)}
+    out = subprocess.run(_python("sleeper", "--seconds", str(seconds)), env=env, capture_output=True, text=True,
+                         timeout=seconds + 60)
+    if out.returncode != 0:
+        raise RuntimeError(f"the sleeper failed ({out.returncode}): {out.stderr.strip()[-400:]}")
+    return json.loads(out.stdout)
+
+
+def measure_ring(seconds: float, composed: bool, realtime: bool = True, transport: str | None = None) -> dict:
+    """The ring of :data:`LOOP_CHAIN`'s nodes, separate or composed, in ``fjm run``'s environment
+    (private domain, ``transport``'s profile, the publication mode ``fjm run`` would choose)."""
+    import tempfile
+
+    from fjm_control.tools.run import PUBLICATION_ENV, publication_choice, ros_env
+
+    env = ros_env(transport)
+    env[PUBLICATION_ENV] = publication_choice(None, composed, env)[0].upper()
+    size = len(LOOP_CHAIN)
+    with tempfile.TemporaryDirectory(prefix="fjm_floor_") as tmp:
+        out = pathlib.Path(tmp) / "ring.json"
+        env.setdefault("ROS_LOG_DIR", str(pathlib.Path(tmp) / "ros"))
+        common = ("--nodes", str(size), "--seconds", str(seconds), "--out", str(out))
+        if composed:
+            procs = [subprocess.Popen(_python("ring", "--index", "all", *common), env={**env, **_priority(
+                "composed", realtime)}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)]
+        else:
+            procs = [subprocess.Popen(_python("ring", "--index", str(i), *common),
+                                      env={**env, **_priority(name, realtime)}, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.PIPE, text=True)
+                     for i, name in reversed(list(enumerate(LOOP_CHAIN)))]
+        first = procs[-1]
+        try:
+            first.wait(timeout=seconds + WARM_S + START_TIMEOUT_S + 30)
+        finally:
+            for p in procs[:-1]:
+                p.terminate()
+            errors = [p.communicate(timeout=30)[1] for p in procs]
+        if first.returncode != 0 or not out.exists():
+            raise RuntimeError(f"the ring failed ({first.returncode}): {errors[-1].strip()[-400:]}")
+        res = json.loads(out.read_text())
+    if not res["started"]:
+        raise RuntimeError(f"no message came back round the ring within {START_TIMEOUT_S:g} s")
+    res.update(composed=composed, publication=env[PUBLICATION_ENV].lower())
+    return res
+
+
+CASES = ("sleeper", "ring_separate", "ring_composed")
+"""Part (j)'s measurements, in the order they run."""
+
+
+def bench_floors(seconds: float, step: Callable[[], object] = lambda: None) -> dict:
+    """Part (j): each of :data:`CASES` for ``seconds`` s; ``step()`` after each."""
+    out = {"sleeper": measure_sleeper(seconds)}
+    step()
+    out["ring_separate"] = measure_ring(seconds, composed=False)
+    step()
+    out["ring_composed"] = measure_ring(seconds, composed=True)
+    step()
+    return out
+
+
+def _fmt(p: dict | None) -> str:
+    if not p:
+        return f"{'-':>6} {'-':>6} {'-':>7}"
+    return f"{p['p50']:>6.0f} {p['p99']:>6.0f} {p['max']:>7.0f}"
+
+
+def floors_table(res: dict) -> list[str]:
+    """Part (j) as text."""
+    lines = ["Floors of this machine, the same run (nothing of the loop's work; the loop's executor, QoS, "
+             "transport and priorities; us)",
+             f"  {'measurement':<40} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
+    s = res.get("sleeper")
+    if s:
+        lines.append(f"  {'sleeper jitter, 1 kHz, plant priority':<40} {_fmt(s.get('jitter_us'))}  "
+                     f"{s['ticks']} ticks")
+    for key, what in (("ring_separate", "separate processes"), ("ring_composed", "composed, one process")):
+        r = res.get(key)
+        if r:
+            label = f"ring of {r['nodes']} hops, {what}"
+            lines.append(f"  {label:<40} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
+                         f"{r['publication']}")
+    return lines
+
+
+def _main_sleeper(args: argparse.Namespace) -> int:
+    from fjm_control.ros import realtime
+
+    request, _ = realtime.from_environment()
+    refused = realtime.apply(request)
+    ticks = sleep_ticks(args.seconds)
+    print(json.dumps({"seconds": args.seconds, "ticks": int(ticks.size), "refused": refused,
+                      "jitter_us": percentiles(jitter_us(ticks, 1e-3))}))
+    return 0
+
+
+def _main_ring(args: argparse.Namespace) -> int:
+    from fjm_control.ros.spin import run_nodes
+
+    cls = ring_node_class()
+    indices = range(args.nodes) if args.index == "all" else [int(args.index)]
+    factories = [lambda i=i: cls(i, args.nodes, args.seconds, args.out) for i in indices]
+    return run_nodes(factories, [sys.argv[0]], "floors")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fjm_control.tools.floors", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="what", required=True)
+    sl = sub.add_parser("sleeper", help="one thread on a 1 kHz grid; prints its jitter as JSON")
+    sl.add_argument("--seconds", type=float, default=10.0)
+    ring = sub.add_parser("ring", help="one node of the ring (or all: --index all)")
+    ring.add_argument("--index", default="all", help="this process's node, 0 = the timing one, or all")
+    ring.add_argument("--nodes", type=int, default=len(LOOP_CHAIN))
+    ring.add_argument("--seconds", type=float, default=10.0)
+    ring.add_argument("--out", default=None, help="node 0 writes its JSON there (default: stdout)")
+    args = ap.parse_args(argv)
+    if args.what == "sleeper":
+        return _main_sleeper(args)
+    if args.index != "all" and not (args.index.isdigit() and int(args.index) < args.nodes):
+        ap.error(f"--index must be all or 0..{args.nodes - 1}, got {args.index!r}")
+    return _main_ring(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,64 @@
+"""fjm bench part (j), the machine's floors: the statistics and tables on given figures, and the
+ring's plumbing in one short composed run (the bench times; these tests do not)."""
+
+import numpy as np
+import pytest
+
+from fjm_control.tools import bench, floors
+from fjm_control.tools.loop_targets import targets_table
+
+
+def test_jitter_is_the_distance_of_each_interval_from_the_period_in_us():
+    ticks = np.array([0.0, 1e-3, 2.1e-3, 2.95e-3])
+    assert floors.jitter_us(ticks, 1e-3) == pytest.approx([0.0, 100.0, 150.0])
+    p = floors.percentiles(np.arange(101.0))
+    assert p == {"p50": 50.0, "p99": 99.0, "max": 100.0}
+    assert floors.percentiles(np.array([])) is None
+
+
+FLOORS = {"sleeper": {"seconds": 30.0, "ticks": 30000, "refused": [],
+                      "jitter_us": {"p50": 4.0, "p99": 71.4, "max": 900.0}},
+          "ring_separate": {"nodes": 3, "sent": 30000, "returned": 29998, "altered": 0, "publication": "synchronous",
+                            "latency_us": {"p50": 450.0, "p99": 702.6, "max": 2000.0}},
+          "ring_composed": {"nodes": 3, "sent": 30000, "returned": 30000, "altered": 0,
+                            "publication": "asynchronous", "latency_us": {"p50": 280.0, "p99": 419.5, "max": 1500.0}}}
+
+
+def test_the_floors_table_has_one_line_per_measurement():
+    lines = floors.floors_table(FLOORS)
+    assert lines[2].split()[6:9] == ["4", "71", "900"] and lines[2].endswith("30000 ticks")
+    assert "ring of 3 hops, separate processes" in lines[3] and "29998/30000 returned, synchronous" in lines[3]
+    assert "ring of 3 hops, composed, one process" in lines[4] and lines[4].split()[7:10] == ["280", "420", "1500"]
+    assert len(lines) == 5
+    assert len(floors.floors_table({"sleeper": FLOORS["sleeper"]})) == 3
+
+
+def test_the_targets_print_the_floor_under_them_when_the_run_measured_it():
+    without = targets_table({})
+    assert not any("floor here" in line for line in without)
+    lines = {line[2:40].strip(): line for line in targets_table({"floors": FLOORS})}
+    assert lines["separate processes"].endswith(
+        "{floor here: bare ring of three processes p99 703 us, bare sleeper's jitter p99 71 us}")
+    assert lines["composed + recorder"].endswith(
+        "{floor here: bare ring of three nodes in one process, no recorder p99 420 us}")
+    assert "floor here" not in lines["separate processes + recorder"]
+    only_sleeper = {line[2:40].strip(): line for line in targets_table({"floors": {"sleeper": FLOORS["sleeper"]}})}
+    assert only_sleeper["separate processes"].endswith("{floor here: bare sleeper's jitter p99 71 us}")
+
+
+def test_floors_is_a_bench_part_and_a_bad_ring_index_is_refused(capsys):
+    assert "floors" in bench.PARTS and bench.QUICK.floors_s < bench.FULL.floors_s
+    with pytest.raises(ValueError, match="need live"):
+        bench.run(live=False, only=frozenset({"floors"}))
+    with pytest.raises(SystemExit):
+        floors.main(["ring", "--index", "3", "--nodes", "3"])
+    assert "--index must be all or 0..2" in capsys.readouterr().err
+
+
+@pytest.mark.ros
+def test_a_composed_ring_returns_what_it_sent_and_counts_only_its_window(domain):
+    res = floors.measure_ring(0.3, composed=True)
+    assert res["started"] and res["composed"] and res["nodes"] == len(floors.LOOP_CHAIN)
+    assert res["altered"] == 0
+    assert res["returned"] <= res["sent"]
+    assert res["publication"] == "asynchronous"
