@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pathlib
 import threading
 from typing import Any
 from collections import deque
@@ -51,6 +52,19 @@ def max_command_age_spec() -> Any:
                 doc="drop (and count as bad input) a command that arrives more than this after the "
                     "sample it answers was published: a stale answer is never applied; 0 = off. "
                     "Default: below the smallest delay margin of the paper's schemes at 1 kHz")
+
+
+def latency_file(stats_file: str) -> str:
+    """Where a node with ``stats_file`` (JSON) writes :meth:`LoopStats.latency_series` at exit:
+    beside it, ``<name>_latency.npz`` with ``stamp_ns`` (int64) and ``latency_s``."""
+    path = pathlib.Path(stats_file)
+    return str(path.with_name(path.stem + "_latency.npz"))
+
+
+def write_latency(stats_file: str, stats: "LoopStats") -> None:
+    """:meth:`LoopStats.latency_series` of ``stats`` into :func:`latency_file` of ``stats_file``."""
+    stamps, latency = stats.latency_series()
+    np.savez(latency_file(stats_file), stamp_ns=stamps, latency_s=latency)
 
 
 class SentSamples:
@@ -137,6 +151,7 @@ class LoopStats:
         self.counts = {"samples": 0, "stale_in_control": 0, "late": 0, "lockstep_timeouts": 0,
                        "skipped_periods": 0}
         self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
+        self.latency_stamp_ns: deque[int] = deque(maxlen=STATS_WINDOW)
         self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
         self.sent = SentSamples(warn_above, max_age=max_age)
         self.command_gaps: deque[list[float]] = deque(maxlen=GAP_LOG)
@@ -154,7 +169,8 @@ class LoopStats:
 
     def answered(self, ns: int, now: float) -> float | None:
         """A command answering the sample stamped ``ns`` arrived at ``now`` (s): its latency (s),
-        kept for :meth:`timing` (None: not a sample sent and unanswered). An arrival more than
+        kept with the stamp for :meth:`timing` and :meth:`latency_series` (None: not a sample sent
+        and unanswered). An arrival more than
         :data:`GAP_S` after the one before adds ``[now, interval]`` (s) to :attr:`command_gaps`,
         whether the command is then applied or not (a stale answer still shows the stream flows)."""
         if self._arrived is not None and now - self._arrived > GAP_S:
@@ -163,7 +179,13 @@ class LoopStats:
         latency = self.sent.answered(ns, now)
         if latency is not None:
             self.latency_s.append(latency)
+            self.latency_stamp_ns.append(ns)
         return latency
+
+    def latency_series(self) -> tuple[np.ndarray, np.ndarray]:
+        """The kept latencies as arrays: the stamp (ns) of each sample answered, and its latency (s)."""
+        return (np.asarray(self.latency_stamp_ns, dtype=np.int64).reshape(-1),
+                np.asarray(self.latency_s, dtype=float).reshape(-1))
 
     def ticked(self, now: float) -> None:
         """A real-time tick began at ``now`` (s)."""

@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import zipfile
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -33,6 +34,7 @@ from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.evaluation import paper_metrics
 from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
+from fjm_plant_sim.stats import latency_file
 from fjm_control.tools.progress import bar
 from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.stacks import save_native_stacks
@@ -638,6 +640,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
         if faults:
             raise RuntimeError(f"the lock-step run is not the offline loop: {'; '.join(faults)}; logs in {logdir}")
     keep = (stamps >= start) & (stamps < end)
+    if plant_stats is not None:
+        plant_stats = windowed_latency(plant_stats, latency_file(str(stats_path)), start, end)
     t = (stamps[keep] - stamps[keep][0]) * 1e-9
     x = data[keep]
     metrics = paper_metrics(scheme, t, x[:, 0], x[:, 1], 1.0 / rate)
@@ -663,6 +667,24 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     if out is not None:
         np.savez(out / f"{scheme}.npz", stamp_ns=stamps, data=data)
     return result
+
+
+def windowed_latency(plant_stats: dict, path: str, start: int, end: int) -> dict:
+    """``plant_stats`` with ``latency_us`` over the samples stamped in ``[start, end)`` (ns, the
+    response window) from the plant's latency file ``path``; the plant's own figure, from its
+    first sample to its stop (the other nodes stopped before it), kept as ``latency_us_whole_run``.
+    Unchanged when the file is missing or holds no sample of the window."""
+    try:
+        with np.load(path) as z:
+            stamps, latency = z["stamp_ns"], z["latency_s"]
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return plant_stats
+    inside = latency[(stamps >= start) & (stamps < end)] * 1e6
+    if inside.size == 0:
+        return plant_stats
+    return {**plant_stats, "latency_us_whole_run": plant_stats.get("latency_us"),
+            "latency_us": {"p50": float(np.percentile(inside, 50)), "p99": float(np.percentile(inside, 99)),
+                           "max": float(inside.max())}}
 
 
 def bag_summary(bag: pathlib.Path, published: int | None) -> dict:

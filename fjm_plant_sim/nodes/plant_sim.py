@@ -58,7 +58,7 @@ from fjm_plant_sim.clock import SampleClock
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig, State
 from fjm_plant_sim.model import PROFILES, profile
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import STALE, LoopStats, latency_warning_spec, max_command_age_spec
+from fjm_plant_sim.stats import STALE, LoopStats, latency_warning_spec, max_command_age_spec, write_latency
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,6 +199,7 @@ class PlantSimNode(Node):
             with open(self.stats_file, "w") as f:
                 json.dump({**summary, "watchdog_trips": list(self.core.trips.log),
                            "tick_gaps": self.stats.tick_gaps(), "command_gaps": list(self.stats.command_gaps)}, f)
+            write_latency(self.stats_file, self.stats)
         self.trace.save()
 
 

@@ -1,8 +1,9 @@
 """The simulator's loop statistics, without ROS."""
 
+import numpy as np
 import pytest
 
-from fjm_plant_sim.stats import LoopStats, SentSamples
+from fjm_plant_sim.stats import LoopStats, SentSamples, latency_file, write_latency
 
 
 def test_latency_is_from_a_sample_sent_to_the_command_answering_it_once():
@@ -92,3 +93,21 @@ def test_an_answer_later_than_max_age_is_stale_by_its_latency_or_else_by_its_sta
     off = SentSamples()
     off.published(0, 0.0)
     assert off.stale(0, off.answered(0, 10.0)) is None and off.stale(-10**12, None) is None
+
+
+def test_the_latency_series_pairs_each_answered_stamp_with_its_latency_and_is_written_beside_the_stats(tmp_path):
+    s = LoopStats(1e-3)
+    assert [a.tolist() for a in s.latency_series()] == [[], []]
+    for ns in (10, 20, 30):
+        s.published(ns, ns * 1e-3)
+    s.answered(20, 0.0205)
+    s.answered(10, 0.0112)
+    s.answered(10, 0.0120)
+    stamps, latency = s.latency_series()
+    assert stamps.dtype.kind == "i" and stamps.tolist() == [20, 10]
+    assert latency == pytest.approx([5e-4, 1.2e-3])
+    stats_file = tmp_path / "plant_stats.json"
+    assert latency_file(str(stats_file)) == str(tmp_path / "plant_stats_latency.npz")
+    write_latency(str(stats_file), s)
+    with np.load(latency_file(str(stats_file))) as z:
+        assert z["stamp_ns"].tolist() == [20, 10] and z["latency_s"] == pytest.approx([5e-4, 1.2e-3])

@@ -9,7 +9,7 @@ import numpy as np
 
 from fjm_control.tools.run import (LOCKSTEP_ACK_WAIT_S, LOCKSTEP_STARTUP_S, LOCKSTEP_TIMEOUT_S, RunSpec, composed_args,
                                    PUBLICATION_ENV, config_file, lockstep_faults, main, node_args,
-                                   publication_choice)
+                                   publication_choice, windowed_latency)
 
 
 def test_the_spec_resolves_the_schemes_parameter_file():
@@ -241,3 +241,20 @@ def test_each_node_gets_its_priority_and_the_gc_mode_only_when_asked():
 ])
 def test_the_publication_mode_is_asked_inherited_or_chosen_by_configuration(asked, composed, environ, want):
     assert publication_choice(asked, composed, environ) == want
+
+
+def test_the_latency_reported_is_over_the_response_window_with_the_whole_run_beside(tmp_path):
+    path = tmp_path / "plant_stats_latency.npz"
+    stamps = np.arange(10, dtype=np.int64) * 1_000_000
+    latency = np.array([9.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 50.0]) * 1e-3
+    np.savez(path, stamp_ns=stamps, latency_s=latency)
+    whole = {"p50": 5.5e3, "p99": 4.6e4, "max": 5e4}
+    out = windowed_latency({"samples": 10, "latency_us": whole}, str(path), 1_000_000, 9_000_000)
+    assert out["latency_us_whole_run"] == whole and out["samples"] == 10
+    assert out["latency_us"]["max"] == pytest.approx(8e3) and out["latency_us"]["p50"] == pytest.approx(4.5e3)
+    unchanged = {"latency_us": whole}
+    assert windowed_latency(unchanged, str(tmp_path / "none.npz"), 0, 1) is unchanged
+    assert windowed_latency(unchanged, str(path), 10**12, 10**12 + 1) is unchanged
+    for junk in (b"not an npz", b"", b"PK\x03\x04 cut short"):
+        path.write_bytes(junk)
+        assert windowed_latency(unchanged, str(path), 0, 10**12) is unchanged
