@@ -44,7 +44,11 @@ SCHEME_NODES: dict[str, tuple[str, ...]] = {
     "pd_flc_flc": ("plant_sim", "reference", "pd_flc", "nc_flc", "mixer"),
     "pd_flc_is": ("plant_sim", "reference", "zvdd_shaper", "pd_flc", "mixer"),
 }
-"""The nodes of each control scheme, one process each (or one ``composed`` process)."""
+"""The nodes of each control scheme, one process each (or one ``composed`` process). In a
+``composed`` process they are built in this order, and a sample reaches their readers in it:
+``pd_flc`` before ``nc_flc`` keeps the mixer's primary input first, at the cost of nc_flc's answer
+being summed one sample late ("held"). The other order had every nc_flc answer on time and the
+p99 latency 38-206 µs higher in 6 of 6 interleaved runs (docs/performance.md, "Session 17")."""
 
 SAMPLE_READERS = tuple(name for name, e in EXECUTABLES.items() if e.reads_samples)
 """Nodes that read every plant sample; with the reference node and the recorder, the plant

@@ -806,7 +806,7 @@ def main(argv: list[str] | None = None) -> int:
                                 if x["freq_hz"] is not None))
     lat = r.get("plant", {}).get("latency_us")
     if lat is not None:
-        print(f"command latency p50/p99/max {lat['p50'] * 1e-3:.2f} / {lat['p99'] * 1e-3:.2f} / "
+        print(f"command latency over the response p50/p99/max {lat['p50'] * 1e-3:.2f} / {lat['p99'] * 1e-3:.2f} / "
               f"{lat['max'] * 1e-3:.2f} ms against a delay margin of {r['delay_margin_ms']:g} ms"
               + ("" if lat["max"] * 1e-3 < r["delay_margin_ms"] else
                  " (max beyond it: the response may not be the paper's)"))
