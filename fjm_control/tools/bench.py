@@ -72,7 +72,8 @@ rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.
 (j) This machine's floors, with nothing of the loop's work in them (:mod:`fjm_control.tools.floors`):
 ``floors.sleeper.jitter_us`` (a bare 1 kHz sleeper at the plant's priority),
 ``floors.ring_{separate,composed}.{latency_us,sent,returned}`` (three nodes forwarding bytes
-round a ring of topics with the loop's settings), run right after (c)-(e).
+round a ring of topics with the loop's settings), ``floors.{sleeper,ring_separate}_busy`` (the same
+beside two busy loops), run right after (c)-(e).
 
 Then issue 10's targets beside what the run measured (:data:`fjm_control.tools.loop_targets.TARGETS`).
 The live configurations with a recorder (``*_bag``) add ``bag`` (``fjm run``'s bag summary);
@@ -84,15 +85,13 @@ The live configurations with a recorder (``*_bag``) add ``bag`` (``fjm run``'s b
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import statistics
-import subprocess
 import sys
 import time
 import warnings
-from typing import Callable, Iterator
+from typing import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,7 +102,7 @@ from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 from fjm_control.tools.loop_targets import (GRAPH_SCHEME, RECORDED_S, bench_recorded, recorded_table,
                                             targets_table)
-from fjm_control.tools.floors import CASES as FLOOR_CASES, bench_floors, floors_table
+from fjm_control.tools.floors import CASES as FLOOR_CASES, bench_floors, busy_loops, floors_table
 from fjm_control.tools.hops import bench_hops, hops_table
 from fjm_control.tools.progress import bar
 from fjm_control.tools.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
@@ -360,18 +359,6 @@ def graph_figures(result: dict) -> dict:
         **({"bag": r["bag"]} if "bag" in r else {}),
         **({"mixer": r["mixer"]} if "mixer" in r else {}),
     }
-
-
-@contextlib.contextmanager
-def busy_loops(n: int) -> Iterator[None]:
-    """``n`` processes of ``yes > /dev/null`` at normal priority meanwhile (each keeps a core busy)."""
-    procs = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(n)]
-    try:
-        yield
-    finally:
-        for p in procs:
-            p.kill()
-            p.wait()
 
 
 def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = False, busy: int = 0,

@@ -13,6 +13,10 @@ Two measurements with nothing of the loop's work in them, run with the loop's ow
   latency of the loop's three hops plant -> pd_flc -> mixer -> plant without the controllers'
   and the plant's work. ``separate``: one process per node (priorities of the nodes whose place
   they take); ``composed``: the three in one process on one executor.
+* ``sleeper_busy`` and ``ring_separate_busy``: the sleeper and the separate ring beside
+  :data:`BUSY_LOOPS` ``yes > /dev/null`` at normal priority, as the busy-loop target runs the graph:
+  what SCHED_FIFO leaves of a wake-up's delay when every core has a normal-priority hog (on this
+  VM, the host's share of the vCPUs).
 
 The messages sent in the first :data:`WARM_S` s after the first return are not counted; then
 ``sent`` counts those sent over ``seconds`` s and ``returned`` those of them that came back (the
@@ -23,13 +27,14 @@ ends when a message sent after that window returns.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import pathlib
 import subprocess
 import sys
 import time
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -45,6 +50,20 @@ START_TIMEOUT_S = 30.0
 """s the first ring node waits for its message to come back before it gives up."""
 RING_TOPIC = "/fjm_floor/ring_{}"
 """Topic of the ring's hop into node ``i``."""
+BUSY_LOOPS = 2
+"""Normal-priority busy loops beside the ``*_busy`` cases: as many as the busy-loop target's."""
+
+
+@contextlib.contextmanager
+def busy_loops(n: int) -> Iterator[None]:
+    """``n`` processes of ``yes > /dev/null`` at normal priority meanwhile (each keeps a core busy)."""
+    procs = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(n)]
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
 
 
 def percentiles(values_us: np.ndarray) -> dict[str, float] | None:
@@ -219,18 +238,23 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
     return res
 
 
-CASES = ("sleeper", "ring_separate", "ring_composed")
-"""Part (j)'s measurements, in the order they run."""
+CASES: dict[str, tuple[Callable[[float], dict], int]] = {
+    "sleeper": (measure_sleeper, 0),
+    "ring_separate": (lambda s: measure_ring(s, composed=False), 0),
+    "ring_composed": (lambda s: measure_ring(s, composed=True), 0),
+    "sleeper_busy": (measure_sleeper, BUSY_LOOPS),
+    "ring_separate_busy": (lambda s: measure_ring(s, composed=False), BUSY_LOOPS),
+}
+"""Part (j)'s measurements in the order they run: (measure for seconds, busy loops beside)."""
 
 
 def bench_floors(seconds: float, step: Callable[[], object] = lambda: None) -> dict:
     """Part (j): each of :data:`CASES` for ``seconds`` s; ``step()`` after each."""
-    out = {"sleeper": measure_sleeper(seconds)}
-    step()
-    out["ring_separate"] = measure_ring(seconds, composed=False)
-    step()
-    out["ring_composed"] = measure_ring(seconds, composed=True)
-    step()
+    out = {}
+    for name, (measure, busy) in CASES.items():
+        with busy_loops(busy):
+            out[name] = {**measure(seconds), "busy_loops": busy}
+        step()
     return out
 
 
@@ -244,16 +268,16 @@ def floors_table(res: dict) -> list[str]:
     """Part (j) as text."""
     lines = ["Floors of this machine, the same run (nothing of the loop's work; the loop's executor, QoS, "
              "transport and priorities; us)",
-             f"  {'measurement':<40} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
-    s = res.get("sleeper")
-    if s:
-        lines.append(f"  {'sleeper jitter, 1 kHz, plant priority':<40} {_fmt(s.get('jitter_us'))}  "
-                     f"{s['ticks']} ticks")
-    for key, what in (("ring_separate", "separate processes"), ("ring_composed", "composed, one process")):
-        r = res.get(key)
-        if r:
-            label = f"ring of {r['nodes']} hops, {what}"
-            lines.append(f"  {label:<40} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
+             f"  {'measurement':<44} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
+    for key, r in res.items():
+        busy = f" + {r['busy_loops']} busy" if r.get("busy_loops") else ""
+        if key.startswith("sleeper"):
+            lines.append(f"  {'sleeper jitter, 1 kHz, plant priority' + busy:<44} {_fmt(r.get('jitter_us'))}  "
+                         f"{r['ticks']} ticks")
+        else:
+            what = "composed, one process" if r.get("composed") else "separate processes"
+            label = f"ring of {r['nodes']} hops, {what}{busy}"
+            lines.append(f"  {label:<44} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
                          f"{r['publication']}")
     return lines
 

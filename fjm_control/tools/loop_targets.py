@@ -165,11 +165,12 @@ def _graph_row(variant: str, text: Callable[[dict], str], met: Callable[[dict], 
     return measure
 
 
-def _floor(case: str, key: str, what: str) -> Callable[[dict], str | None]:
-    """The p99 of part (j)'s ``case`` (``key``: ``latency_us`` or ``jitter_us``) as floor text."""
+def _floor(case: str, key: str, what: str, stat: str = "p99") -> Callable[[dict], str | None]:
+    """``stat`` (``p99`` or ``max``) of part (j)'s ``case`` (``key``: ``latency_us`` or
+    ``jitter_us``) as floor text."""
     def floor(res: dict) -> str | None:
         p = ((res.get("floors") or {}).get(case) or {}).get(key)
-        return None if not p else f"{what} p99 {p['p99']:.0f} us"
+        return None if not p else f"{what} {stat} {p[stat]:.0f} us"
     return floor
 
 
@@ -211,7 +212,9 @@ TARGETS: tuple[Target, ...] = (
                       BEFORE + (("_sync", "synchronous publication, the default before session 16"),)),
            _floor("ring_composed", "latency_us", "bare ring of three nodes in one process, no recorder")),
     Target("separate + recorder, two busy loops", "rate >= 995 Hz, max below the margin",
-           _graph_row("separate_bag_busy", _busy_text, _busy_met)),
+           _graph_row("separate_bag_busy", _busy_text, _busy_met),
+           _floors(_floor("ring_separate_busy", "latency_us", "bare ring of three processes beside them", "max"),
+                   _floor("sleeper_busy", "jitter_us", "bare sleeper's jitter beside them", "max"))),
     Target("kill -9 across the nodes", "0 stalls over 50 ms (fjm run's transport)", _kill_row),
     Target("recorded 4 s runs of each scheme", "0 off the offline one-sample response", _recorded_row),
 )

@@ -21,15 +21,22 @@ FLOORS = {"sleeper": {"seconds": 30.0, "ticks": 30000, "refused": [],
           "ring_separate": {"nodes": 3, "sent": 30000, "returned": 29998, "altered": 0, "publication": "synchronous",
                             "latency_us": {"p50": 450.0, "p99": 702.6, "max": 2000.0}},
           "ring_composed": {"nodes": 3, "sent": 30000, "returned": 30000, "altered": 0,
-                            "publication": "asynchronous", "latency_us": {"p50": 280.0, "p99": 419.5, "max": 1500.0}}}
+                            "publication": "asynchronous", "latency_us": {"p50": 280.0, "p99": 419.5, "max": 1500.0}},
+          "sleeper_busy": {"seconds": 30.0, "ticks": 30000, "refused": [], "busy_loops": 2,
+                           "jitter_us": {"p50": 5.0, "p99": 90.0, "max": 4200.0}},
+          "ring_separate_busy": {"nodes": 3, "sent": 30000, "returned": 29990, "altered": 0, "busy_loops": 2,
+                                 "publication": "synchronous",
+                                 "latency_us": {"p50": 470.0, "p99": 900.0, "max": 6100.4}}}
 
 
 def test_the_floors_table_has_one_line_per_measurement():
     lines = floors.floors_table(FLOORS)
     assert lines[2].split()[6:9] == ["4", "71", "900"] and lines[2].endswith("30000 ticks")
-    assert "ring of 3 hops, separate processes" in lines[3] and "29998/30000 returned, synchronous" in lines[3]
+    assert "ring of 3 hops, separate processes " in lines[3] and "29998/30000 returned, synchronous" in lines[3]
     assert "ring of 3 hops, composed, one process" in lines[4] and lines[4].split()[7:10] == ["280", "420", "1500"]
-    assert len(lines) == 5
+    assert "sleeper jitter, 1 kHz, plant priority + 2 busy" in lines[5] and lines[5].split()[9:12] == ["5", "90", "4200"]
+    assert "ring of 3 hops, separate processes + 2 busy" in lines[6] and "29990/30000" in lines[6]
+    assert len(lines) == 7
     assert len(floors.floors_table({"sleeper": FLOORS["sleeper"]})) == 3
 
 
@@ -41,6 +48,9 @@ def test_the_targets_print_the_floor_under_them_when_the_run_measured_it():
         "{floor here: bare ring of three processes p99 703 us, bare sleeper's jitter p99 71 us}")
     assert lines["composed + recorder"].endswith(
         "{floor here: bare ring of three nodes in one process, no recorder p99 420 us}")
+    assert lines["separate + recorder, two busy loops"].endswith(
+        "{floor here: bare ring of three processes beside them max 6100 us, "
+        "bare sleeper's jitter beside them max 4200 us}")
     assert "floor here" not in lines["separate processes + recorder"]
     only_sleeper = {line[2:40].strip(): line for line in targets_table({"floors": {"sleeper": FLOORS["sleeper"]}})}
     assert only_sleeper["separate processes"].endswith("{floor here: bare sleeper's jitter p99 71 us}")
@@ -48,6 +58,7 @@ def test_the_targets_print_the_floor_under_them_when_the_run_measured_it():
 
 def test_floors_is_a_bench_part_and_a_bad_ring_index_is_refused(capsys):
     assert "floors" in bench.PARTS and bench.QUICK.floors_s < bench.FULL.floors_s
+    assert {busy for _, busy in floors.CASES.values()} == {0, floors.BUSY_LOOPS}
     with pytest.raises(ValueError, match="need live"):
         bench.run(live=False, only=frozenset({"floors"}))
     with pytest.raises(SystemExit):
@@ -62,3 +73,20 @@ def test_a_composed_ring_returns_what_it_sent_and_counts_only_its_window(domain)
     assert res["altered"] == 0
     assert res["returned"] <= res["sent"]
     assert res["publication"] == "asynchronous"
+
+
+def test_the_floors_run_each_case_with_its_busy_loops_beside(monkeypatch):
+    beside = []
+    monkeypatch.setattr(floors, "busy_loops", lambda n: _record(beside, n))
+    monkeypatch.setattr(floors, "CASES", {"a": (lambda s: {"s": s}, 0), "b": (lambda s: {"s": s * 2}, 2)})
+    steps = []
+    assert floors.bench_floors(1.5, lambda: steps.append(1)) == {"a": {"s": 1.5, "busy_loops": 0},
+                                                                  "b": {"s": 3.0, "busy_loops": 2}}
+    assert beside == [0, 2] and len(steps) == 2
+
+
+def _record(seen, n):
+    import contextlib
+
+    seen.append(n)
+    return contextlib.nullcontext()
