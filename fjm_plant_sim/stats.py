@@ -54,17 +54,16 @@ def max_command_age_spec() -> Any:
                     "Default: below the smallest delay margin of the paper's schemes at 1 kHz")
 
 
-def latency_file(stats_file: str) -> str:
-    """Where a node with ``stats_file`` (JSON) writes :meth:`LoopStats.latency_series` at exit:
-    beside it, ``<name>_latency.npz`` with ``stamp_ns`` (int64) and ``latency_s``."""
+def series_file(stats_file: str) -> str:
+    """Where a node with ``stats_file`` (JSON) writes :meth:`LoopStats.series` at exit: beside
+    it, ``<name>_series.npz``."""
     path = pathlib.Path(stats_file)
-    return str(path.with_name(path.stem + "_latency.npz"))
+    return str(path.with_name(path.stem + "_series.npz"))
 
 
-def write_latency(stats_file: str, stats: "LoopStats") -> None:
-    """:meth:`LoopStats.latency_series` of ``stats`` into :func:`latency_file` of ``stats_file``."""
-    stamps, latency = stats.latency_series()
-    np.savez(latency_file(stats_file), stamp_ns=stamps, latency_s=latency)
+def write_series(stats_file: str, stats: "LoopStats") -> None:
+    """:meth:`LoopStats.series` of ``stats`` into :func:`series_file` of ``stats_file``."""
+    np.savez(series_file(stats_file), **stats.series())
 
 
 class SentSamples:
@@ -153,6 +152,7 @@ class LoopStats:
         self.latency_s: deque[float] = deque(maxlen=STATS_WINDOW)
         self.latency_stamp_ns: deque[int] = deque(maxlen=STATS_WINDOW)
         self.tick_s: deque[float] = deque(maxlen=STATS_WINDOW + 1)
+        self.tick_stamp_ns: deque[int] = deque(maxlen=STATS_WINDOW + 1)
         self.sent = SentSamples(warn_above, max_age=max_age)
         self.command_gaps: deque[list[float]] = deque(maxlen=GAP_LOG)
         self._stale_pending = 0
@@ -169,8 +169,8 @@ class LoopStats:
 
     def answered(self, ns: int, now: float) -> float | None:
         """A command answering the sample stamped ``ns`` arrived at ``now`` (s): its latency (s),
-        kept with the stamp for :meth:`timing` and :meth:`latency_series` (None: not a sample sent
-        and unanswered). An arrival more than
+        kept with the stamp for :meth:`timing` and :meth:`series` (None: not a sample sent and
+        unanswered). An arrival more than
         :data:`GAP_S` after the one before adds ``[now, interval]`` (s) to :attr:`command_gaps`,
         whether the command is then applied or not (a stale answer still shows the stream flows)."""
         if self._arrived is not None and now - self._arrived > GAP_S:
@@ -182,14 +182,19 @@ class LoopStats:
             self.latency_stamp_ns.append(ns)
         return latency
 
-    def latency_series(self) -> tuple[np.ndarray, np.ndarray]:
-        """The kept latencies as arrays: the stamp (ns) of each sample answered, and its latency (s)."""
-        return (np.asarray(self.latency_stamp_ns, dtype=np.int64).reshape(-1),
-                np.asarray(self.latency_s, dtype=float).reshape(-1))
+    def series(self) -> dict[str, np.ndarray]:
+        """What :meth:`timing` is computed from, per sample: ``stamp_ns`` of each sample answered
+        and its ``latency_s``; ``tick_stamp_ns`` of each tick's sample and its ``tick_s``
+        (``time.monotonic``)."""
+        return {"stamp_ns": np.asarray(self.latency_stamp_ns, dtype=np.int64).reshape(-1),
+                "latency_s": np.asarray(self.latency_s, dtype=float).reshape(-1),
+                "tick_stamp_ns": np.asarray(self.tick_stamp_ns, dtype=np.int64).reshape(-1),
+                "tick_s": np.asarray(self.tick_s, dtype=float).reshape(-1)}
 
-    def ticked(self, now: float) -> None:
-        """A real-time tick began at ``now`` (s)."""
+    def ticked(self, now: float, ns: int) -> None:
+        """A real-time tick began at ``now`` (s); it publishes the sample stamped ``ns``."""
         self.tick_s.append(now)
+        self.tick_stamp_ns.append(ns)
 
     def decided(self, applied_ns: int | None, expected_ns: int) -> None:
         """A real-time decision applied the command answering ``applied_ns`` (None: 0 V by the

@@ -34,7 +34,7 @@ from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.evaluation import paper_metrics
 from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
-from fjm_plant_sim.stats import latency_file
+from fjm_plant_sim.stats import series_file
 from fjm_control.tools.progress import bar
 from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.stacks import save_native_stacks
@@ -641,7 +641,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             raise RuntimeError(f"the lock-step run is not the offline loop: {'; '.join(faults)}; logs in {logdir}")
     keep = (stamps >= start) & (stamps < end)
     if plant_stats is not None:
-        plant_stats = windowed_latency(plant_stats, latency_file(str(stats_path)), start, end)
+        plant_stats = windowed_timing(plant_stats, series_file(str(stats_path)), start, end, 1.0 / rate)
     t = (stamps[keep] - stamps[keep][0]) * 1e-9
     x = data[keep]
     metrics = paper_metrics(scheme, t, x[:, 0], x[:, 1], 1.0 / rate)
@@ -669,22 +669,31 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     return result
 
 
-def windowed_latency(plant_stats: dict, path: str, start: int, end: int) -> dict:
-    """``plant_stats`` with ``latency_us`` over the samples stamped in ``[start, end)`` (ns, the
-    response window) from the plant's latency file ``path``; the plant's own figure, from its
-    first sample to its stop (the other nodes stopped before it), kept as ``latency_us_whole_run``.
-    Unchanged when the file is missing or holds no sample of the window."""
+def _percentiles(v: np.ndarray) -> dict[str, float]:
+    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "max": float(v.max())}
+
+
+def windowed_timing(plant_stats: dict, path: str, start: int, end: int, period: float) -> dict:
+    """``plant_stats`` with ``latency_us`` and ``jitter_us`` (|tick interval - ``period``|, s) over
+    the samples stamped in ``[start, end)`` (ns, the response window), from the plant's series
+    file ``path``; the plant's own figures, from its first sample to its stop (the other nodes are
+    stopped before it), kept as ``latency_us_whole_run`` and ``jitter_us_whole_run``. A figure
+    stays the plant's when the file is missing or unreadable or holds too little of the window."""
     try:
         with np.load(path) as z:
-            stamps, latency = z["stamp_ns"], z["latency_s"]
+            series = {k: z[k] for k in ("stamp_ns", "latency_s", "tick_stamp_ns", "tick_s")}
     except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return plant_stats
-    inside = latency[(stamps >= start) & (stamps < end)] * 1e6
-    if inside.size == 0:
-        return plant_stats
-    return {**plant_stats, "latency_us_whole_run": plant_stats.get("latency_us"),
-            "latency_us": {"p50": float(np.percentile(inside, 50)), "p99": float(np.percentile(inside, 99)),
-                           "max": float(inside.max())}}
+    out = dict(plant_stats)
+    latency = series["latency_s"][(series["stamp_ns"] >= start) & (series["stamp_ns"] < end)] * 1e6
+    if latency.size:
+        out["latency_us_whole_run"] = plant_stats.get("latency_us")
+        out["latency_us"] = _percentiles(latency)
+    ticks = series["tick_s"][(series["tick_stamp_ns"] >= start) & (series["tick_stamp_ns"] < end)]
+    if ticks.size > 2:
+        out["jitter_us_whole_run"] = plant_stats.get("jitter_us")
+        out["jitter_us"] = _percentiles(np.abs(np.diff(ticks) - period) * 1e6)
+    return out
 
 
 def bag_summary(bag: pathlib.Path, published: int | None) -> dict:

@@ -58,7 +58,7 @@ from fjm_plant_sim.clock import SampleClock
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig, State
 from fjm_plant_sim.model import PROFILES, profile
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import STALE, LoopStats, latency_warning_spec, max_command_age_spec, write_latency
+from fjm_plant_sim.stats import STALE, LoopStats, latency_warning_spec, max_command_age_spec, write_series
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,7 +199,7 @@ class PlantSimNode(Node):
             with open(self.stats_file, "w") as f:
                 json.dump({**summary, "watchdog_trips": list(self.core.trips.log),
                            "tick_gaps": self.stats.tick_gaps(), "command_gaps": list(self.stats.command_gaps)}, f)
-            write_latency(self.stats_file, self.stats)
+            write_series(self.stats_file, self.stats)
         self.trace.save()
 
 
@@ -275,9 +275,10 @@ class RealTimeLoop(_Loop):
         if k > self.k:
             core.device.elapse(k - self.k)
             node.stats.counts["skipped_periods"] += k - self.k
-        node.stats.ticked(now)
+        ns = self.stamp_ns(k)
+        node.stats.ticked(now, ns)
         state, held = core.sample()
-        node.publish(self.stamp_ns(k), state, held)
+        node.publish(ns, state, held)
         core.actuate(time.monotonic(), self.stamp_ns(k + 1))
         applied = core.applied
         node.stats.decided(applied[2] if applied is not None else None, on_time)

@@ -16,7 +16,7 @@ from fjm_control.tools import run as fjm_run
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import SCHEMES, simulate
 from fjm_control.offline.delay_margin import delay_margin
-from fjm_plant_sim.stats import STALE, latency_file
+from fjm_plant_sim.stats import STALE, series_file
 
 
 def offline(scheme, delay, duration=5.0):
@@ -212,10 +212,11 @@ def test_plant_watchdog_zeroes_the_voltage_when_commands_stop(domain, tmp_path):
     assert zero > timeout and (reported is None or reported >= zero), (zero, reported)
     answered = json.loads(stats.read_text())["latency_warnings"]
     assert 0 < answered <= len(sent), "every answer is later than 1 ns after its sample: each is counted"
-    with np.load(latency_file(str(stats))) as z:
-        stamps, latency = z["stamp_ns"].tolist(), z["latency_s"]
+    with np.load(series_file(str(stats))) as z:
+        stamps, latency, ticks = z["stamp_ns"].tolist(), z["latency_s"], z["tick_stamp_ns"].tolist()
     assert len(stamps) == answered and set(stamps) <= set(sent) and len(set(stamps)) == len(stamps)
     assert (latency > 0.0).all()
+    assert set(sent) <= set(ticks) and ticks == sorted(set(ticks)), "every sample answered was a tick's, each once"
     assert "command latency" in (tmp_path / "plant_sim.log").read_text()
     print(f"\nwatchdog: 0 V decided {zero * 1e3:.2f} ms, reported {reported * 1e3:.2f} ms after the last command")
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fjm_plant_sim.stats import LoopStats, SentSamples, latency_file, write_latency
+from fjm_plant_sim.stats import LoopStats, SentSamples, series_file, write_series
 
 
 def test_latency_is_from_a_sample_sent_to_the_command_answering_it_once():
@@ -40,8 +40,8 @@ def test_late_and_stale_count_the_commands_the_decisions_applied():
 
 def test_rate_and_jitter_come_from_the_tick_times():
     s = LoopStats(1e-3)
-    for t in (0.0, 1e-3, 2.5e-3, 3.5e-3):
-        s.ticked(t)
+    for k, t in enumerate((0.0, 1e-3, 2.5e-3, 3.5e-3)):
+        s.ticked(t, k)
     t = s.timing()
     assert t["rate_hz"] == pytest.approx(3 / 3.5e-3)
     assert t["jitter_us"]["max"] == pytest.approx(500.0) and t["jitter_us"]["p50"] == pytest.approx(0.0, abs=1e-6)
@@ -50,8 +50,8 @@ def test_rate_and_jitter_come_from_the_tick_times():
 def test_tick_gaps_list_each_interval_past_the_threshold_with_the_tick_that_ended_it():
     s = LoopStats(1e-3)
     assert s.tick_gaps() == []
-    for t in (0.0, 1e-3, 0.5, 0.501, 0.52, 1.6):
-        s.ticked(t)
+    for k, t in enumerate((0.0, 1e-3, 0.5, 0.501, 0.52, 1.6)):
+        s.ticked(t, k)
     assert s.tick_gaps() == [[0.5, pytest.approx(0.499)], [1.6, pytest.approx(1.08)]]
     assert s.tick_gaps(above=1.0) == [[1.6, pytest.approx(1.08)]]
 
@@ -95,19 +95,22 @@ def test_an_answer_later_than_max_age_is_stale_by_its_latency_or_else_by_its_sta
     assert off.stale(0, off.answered(0, 10.0)) is None and off.stale(-10**12, None) is None
 
 
-def test_the_latency_series_pairs_each_answered_stamp_with_its_latency_and_is_written_beside_the_stats(tmp_path):
+def test_the_series_pair_each_answer_and_each_tick_with_its_stamp_and_are_written_beside_the_stats(tmp_path):
     s = LoopStats(1e-3)
-    assert [a.tolist() for a in s.latency_series()] == [[], []]
+    assert {k: v.tolist() for k, v in s.series().items()} == {"stamp_ns": [], "latency_s": [], "tick_stamp_ns": [],
+                                                              "tick_s": []}
     for ns in (10, 20, 30):
+        s.ticked(ns * 1e-3 - 1e-5, ns)
         s.published(ns, ns * 1e-3)
     s.answered(20, 0.0205)
     s.answered(10, 0.0112)
     s.answered(10, 0.0120)
-    stamps, latency = s.latency_series()
-    assert stamps.dtype.kind == "i" and stamps.tolist() == [20, 10]
-    assert latency == pytest.approx([5e-4, 1.2e-3])
+    got = s.series()
+    assert got["stamp_ns"].dtype.kind == "i" and got["stamp_ns"].tolist() == [20, 10]
+    assert got["latency_s"] == pytest.approx([5e-4, 1.2e-3])
+    assert got["tick_stamp_ns"].tolist() == [10, 20, 30] and got["tick_s"] == pytest.approx([0.00999, 0.01999, 0.02999])
     stats_file = tmp_path / "plant_stats.json"
-    assert latency_file(str(stats_file)) == str(tmp_path / "plant_stats_latency.npz")
-    write_latency(str(stats_file), s)
-    with np.load(latency_file(str(stats_file))) as z:
-        assert z["stamp_ns"].tolist() == [20, 10] and z["latency_s"] == pytest.approx([5e-4, 1.2e-3])
+    assert series_file(str(stats_file)) == str(tmp_path / "plant_stats_series.npz")
+    write_series(str(stats_file), s)
+    with np.load(series_file(str(stats_file))) as z:
+        assert {k: z[k].tolist() for k in z.files} == {k: v.tolist() for k, v in got.items()}

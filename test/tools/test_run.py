@@ -9,7 +9,7 @@ import numpy as np
 
 from fjm_control.tools.run import (LOCKSTEP_ACK_WAIT_S, LOCKSTEP_STARTUP_S, LOCKSTEP_TIMEOUT_S, RunSpec, composed_args,
                                    PUBLICATION_ENV, config_file, lockstep_faults, main, node_args,
-                                   publication_choice, windowed_latency)
+                                   publication_choice, windowed_timing)
 
 
 def test_the_spec_resolves_the_schemes_parameter_file():
@@ -243,18 +243,22 @@ def test_the_publication_mode_is_asked_inherited_or_chosen_by_configuration(aske
     assert publication_choice(asked, composed, environ) == want
 
 
-def test_the_latency_reported_is_over_the_response_window_with_the_whole_run_beside(tmp_path):
-    path = tmp_path / "plant_stats_latency.npz"
+def test_latency_and_jitter_are_reported_over_the_response_window_with_the_whole_run_beside(tmp_path):
+    path = tmp_path / "plant_stats_series.npz"
     stamps = np.arange(10, dtype=np.int64) * 1_000_000
     latency = np.array([9.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 50.0]) * 1e-3
-    np.savez(path, stamp_ns=stamps, latency_s=latency)
+    ticks = np.array([0.0, 5e-3, 6e-3, 7.1e-3, 8.1e-3, 9.1e-3, 10.1e-3, 11.1e-3, 12.1e-3, 40e-3])
+    np.savez(path, stamp_ns=stamps, latency_s=latency, tick_stamp_ns=stamps, tick_s=ticks)
     whole = {"p50": 5.5e3, "p99": 4.6e4, "max": 5e4}
-    out = windowed_latency({"samples": 10, "latency_us": whole}, str(path), 1_000_000, 9_000_000)
-    assert out["latency_us_whole_run"] == whole and out["samples"] == 10
+    jitter = {"p50": 1.0, "p99": 2.0, "max": 2.7e4}
+    out = windowed_timing({"samples": 10, "latency_us": whole, "jitter_us": jitter}, str(path),
+                          1_000_000, 9_000_000, 1e-3)
+    assert out["latency_us_whole_run"] == whole and out["jitter_us_whole_run"] == jitter and out["samples"] == 10
     assert out["latency_us"]["max"] == pytest.approx(8e3) and out["latency_us"]["p50"] == pytest.approx(4.5e3)
-    unchanged = {"latency_us": whole}
-    assert windowed_latency(unchanged, str(tmp_path / "none.npz"), 0, 1) is unchanged
-    assert windowed_latency(unchanged, str(path), 10**12, 10**12 + 1) is unchanged
+    assert out["jitter_us"]["max"] == pytest.approx(100.0) and out["jitter_us"]["p50"] == pytest.approx(0.0, abs=1e-6)
+    unchanged = {"latency_us": whole, "jitter_us": jitter}
+    assert windowed_timing(unchanged, str(tmp_path / "none.npz"), 0, 1, 1e-3) is unchanged
+    assert windowed_timing(unchanged, str(path), 10**12, 10**12 + 1, 1e-3) == unchanged
     for junk in (b"not an npz", b"", b"PK\x03\x04 cut short"):
         path.write_bytes(junk)
-        assert windowed_latency(unchanged, str(path), 0, 10**12) is unchanged
+        assert windowed_timing(unchanged, str(path), 0, 10**12, 1e-3) is unchanged
