@@ -268,16 +268,16 @@ def floors_table(res: dict) -> list[str]:
     """Part (j) as text."""
     lines = ["Floors of this machine, the same run (nothing of the loop's work; the loop's executor, QoS, "
              "transport and priorities; us)",
-             f"  {'measurement':<44} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
+             f"  {'measurement':<48} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
     for key, r in res.items():
         busy = f" + {r['busy_loops']} busy" if r.get("busy_loops") else ""
         if key.startswith("sleeper"):
-            lines.append(f"  {'sleeper jitter, 1 kHz, plant priority' + busy:<44} {_fmt(r.get('jitter_us'))}  "
+            lines.append(f"  {'sleeper jitter, 1 kHz, plant priority' + busy:<48} {_fmt(r.get('jitter_us'))}  "
                          f"{r['ticks']} ticks")
         else:
             what = "composed, one process" if r.get("composed") else "separate processes"
             label = f"ring of {r['nodes']} hops, {what}{busy}"
-            lines.append(f"  {label:<44} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
+            lines.append(f"  {label:<48} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
                          f"{r['publication']}")
     return lines
 

@@ -18,13 +18,13 @@ def test_jitter_is_the_distance_of_each_interval_from_the_period_in_us():
 
 FLOORS = {"sleeper": {"seconds": 30.0, "ticks": 30000, "refused": [],
                       "jitter_us": {"p50": 4.0, "p99": 71.4, "max": 900.0}},
-          "ring_separate": {"nodes": 3, "sent": 30000, "returned": 29998, "altered": 0, "publication": "synchronous",
+          "ring_separate": {"nodes": 3, "composed": False, "sent": 30000, "returned": 29998, "altered": 0, "publication": "synchronous",
                             "latency_us": {"p50": 450.0, "p99": 702.6, "max": 2000.0}},
-          "ring_composed": {"nodes": 3, "sent": 30000, "returned": 30000, "altered": 0,
+          "ring_composed": {"nodes": 3, "composed": True, "sent": 30000, "returned": 30000, "altered": 0,
                             "publication": "asynchronous", "latency_us": {"p50": 280.0, "p99": 419.5, "max": 1500.0}},
           "sleeper_busy": {"seconds": 30.0, "ticks": 30000, "refused": [], "busy_loops": 2,
                            "jitter_us": {"p50": 5.0, "p99": 90.0, "max": 4200.0}},
-          "ring_separate_busy": {"nodes": 3, "sent": 30000, "returned": 29990, "altered": 0, "busy_loops": 2,
+          "ring_separate_busy": {"nodes": 3, "composed": False, "sent": 30000, "returned": 29990, "altered": 0, "busy_loops": 2,
                                  "publication": "synchronous",
                                  "latency_us": {"p50": 470.0, "p99": 900.0, "max": 6100.4}}}
 
