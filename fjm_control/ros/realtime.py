@@ -1,4 +1,5 @@
-"""Process-level real-time settings for a node: SCHED_FIFO, locked memory, CPU affinity, GC.
+"""Process-level real-time settings for a node: SCHED_FIFO, locked memory, CPU affinity, GC, and
+a limit on the CPUs' idle-state wake-up latency.
 
 ``fjm run`` passes the request (by default for a real-time run where the system
 permits it) to every node it starts through the environment (:data:`ENV`), so the
@@ -9,18 +10,35 @@ starts then (Fast DDS's ``dds.shm.*``, ``dds.udp.*``, ``dds.ev.*``, ...) inherit
 the policy and priority, so no part of a sample's delivery waits behind
 normal-priority work. Whatever the operating system refuses is reported as a
 warning and the node runs on without it.
+
+The CPU latency request (:data:`CPU_LATENCY_ENV`) is Linux PM QoS: while any process holds
+:data:`CPU_LATENCY_DEVICE` open with a value written, no CPU enters an idle state whose exit
+latency exceeds it; at 0 an idle CPU polls instead of halting. Every hop of the loop wakes a
+thread, often on an idle CPU, and on a VM a halted vCPU is woken through the host: here a bare
+1 kHz sleeper's jitter p99 was 65-87 µs without the request and 15-17 µs with it, and a bare ring of
+three processes' latency p50 442-465 µs against 167-322 µs (docs/performance.md, "Session 17").
+The cost: idle CPUs spin while the process runs (power; on a VM, host CPU time). The kernel drops
+the request when the file is closed, at the latest when the process ends, however it ends.
 """
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import dataclasses
 import gc
 import os
+import struct
 from dataclasses import dataclass
 
 ENV = "FJM_REALTIME"
 """``<priority>[:<cpu>[,<cpu>...]]``: SCHED_FIFO priority (1-99) and optional CPU list; ``0`` = off."""
+CPU_LATENCY_ENV = "FJM_CPU_LATENCY"
+"""``<µs>``: hold a CPU latency request of at most that many µs (0: idle CPUs poll) while the
+process runs; unset or empty: no request."""
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
+"""Linux's PM QoS file for the CPU latency limit (root may write it by default)."""
+MAX_CPU_LATENCY_US = 2_000_000_000
 GC_ENV = "FJM_GC"
 """``freeze`` (move everything built at start-up out of the collector's reach), ``off``, or unset."""
 
@@ -34,6 +52,7 @@ class Request:
     priority: int = 0
     cpus: tuple[int, ...] = ()
     lock_memory: bool = True
+    cpu_latency_us: int | None = None
 
     @classmethod
     def parse(cls, text: str | None) -> "Request":
@@ -61,10 +80,57 @@ def threads() -> list[int]:
         return [0]
 
 
+def parse_cpu_latency(text: str | None) -> int | None:
+    """:data:`CPU_LATENCY_ENV`'s text as µs (None: no request); ValueError naming the variable."""
+    if text is None or text.strip() == "":
+        return None
+    try:
+        us = int(text)
+    except ValueError:
+        raise ValueError(f"{CPU_LATENCY_ENV}={text!r}: expected whole microseconds >= 0") from None
+    if not 0 <= us <= MAX_CPU_LATENCY_US:
+        raise ValueError(f"{CPU_LATENCY_ENV}={text!r}: must be in [0, {MAX_CPU_LATENCY_US}] us")
+    return us
+
+
+_held_cpu_latency: list[int] = []
+
+
+def hold_cpu_latency(us: int, device: str = CPU_LATENCY_DEVICE) -> str | None:
+    """Open ``device``, write ``us`` and keep it open for the rest of the process (a new request
+    replaces this process's earlier one); None when granted, else why not."""
+    try:
+        fd = os.open(device, os.O_WRONLY)
+    except OSError as exc:
+        return f"CPU latency {us} us ({device}): {exc.strerror} (needs write access to it, root by default)"
+    try:
+        os.write(fd, struct.pack("=i", us))
+    except OSError as exc:
+        os.close(fd)
+        return f"CPU latency {us} us ({device}): {exc.strerror}"
+    while _held_cpu_latency:
+        os.close(_held_cpu_latency.pop())
+    _held_cpu_latency.append(fd)
+    return None
+
+
+def cpu_latency_permitted(device: str = CPU_LATENCY_DEVICE) -> str | None:
+    """None when this process may write ``device``; otherwise why not."""
+    if os.access(device, os.W_OK):
+        return None
+    if not os.path.exists(device):
+        return f"{device} does not exist (not Linux, or no PM QoS)"
+    return f"{device} is not writable here (root by default)"
+
+
 def apply(req: Request) -> list[str]:
     """Apply ``req`` to every thread of this process (threads started later inherit it from their
-    creator); the list says what was refused (empty: all granted)."""
+    creator) and hold its CPU latency request; the list says what was refused (empty: all granted)."""
     refused: list[str] = []
+    if req.cpu_latency_us is not None:
+        why = hold_cpu_latency(req.cpu_latency_us)
+        if why is not None:
+            refused.append(why)
     tids = threads()
     if req.cpus:
         try:
@@ -127,5 +193,8 @@ def apply_gc(mode: str | None) -> None:
 
 
 def from_environment() -> tuple[Request, str | None]:
-    """:data:`ENV` and :data:`GC_ENV` parsed; ValueError naming the variable on bad text."""
-    return Request.parse(os.environ.get(ENV)), parse_gc(os.environ.get(GC_ENV))
+    """:data:`ENV`, :data:`CPU_LATENCY_ENV` and :data:`GC_ENV` parsed; ValueError naming the
+    variable on bad text."""
+    req = dataclasses.replace(Request.parse(os.environ.get(ENV)),
+                              cpu_latency_us=parse_cpu_latency(os.environ.get(CPU_LATENCY_ENV)))
+    return req, parse_gc(os.environ.get(GC_ENV))

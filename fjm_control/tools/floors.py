@@ -1,7 +1,7 @@
 """``fjm bench`` part (j): this machine's floors under the live loop's latency and jitter targets.
 
 Two measurements with nothing of the loop's work in them, run with the loop's own settings
-(executor, QoS, Fast DDS profile, publication mode, SCHED_FIFO priorities):
+(executor, QoS, Fast DDS profile, publication mode, SCHED_FIFO priorities, CPU latency request):
 
 * ``sleeper``: one thread at the plant's priority sleeping to absolute deadlines on a 1 kHz
   grid, the plant's :class:`~fjm_plant_sim.clock.SampleClock` with nothing to call. Its
@@ -17,6 +17,8 @@ Two measurements with nothing of the loop's work in them, run with the loop's ow
   :data:`BUSY_LOOPS` ``yes > /dev/null`` at normal priority, as the busy-loop target runs the graph:
   what SCHED_FIFO leaves of a wake-up's delay when every core has a normal-priority hog (on this
   VM, the host's share of the vCPUs).
+* ``sleeper_cpu_idle`` and ``ring_separate_cpu_idle``: the same without the CPU latency request
+  (:mod:`fjm_control.ros.realtime`), the default before session 17: idle CPUs halt.
 
 The messages sent in the first :data:`WARM_S` s after the first return are not counted; then
 ``sent`` counts those sent over ``seconds`` s and ``returned`` those of them that came back (the
@@ -40,7 +42,7 @@ import numpy as np
 
 from fjm_control.core.cdr import HubWriter, decode_joint_state
 from fjm_control.core.graph import EXECUTABLES
-from fjm_control.ros.realtime import ENV as REALTIME_ENV
+from fjm_control.ros.realtime import CPU_LATENCY_ENV, ENV as REALTIME_ENV
 
 LOOP_CHAIN = ("plant_sim", "pd_flc", "mixer")
 """The loop's hops the ring stands for; each ring node takes the SCHED_FIFO priority of its node."""
@@ -182,27 +184,37 @@ def ring_node_class():
     return RingNode
 
 
-def _priority(name: str, realtime: bool) -> dict[str, str]:
-    return {REALTIME_ENV: str(EXECUTABLES[name].rt_priority)} if realtime else {}
+def _settings(name: str, realtime: bool, cpu_latency: bool | None) -> tuple[dict[str, str], bool]:
+    """The real-time variables of a process standing for node ``name``, as ``fjm run`` would set
+    them (``cpu_latency`` None: its default), and whether the CPU latency request is among them."""
+    from fjm_control.tools.run import cpu_latency_choice
+
+    cpu = cpu_latency_choice(cpu_latency, realtime)[0]
+    env = {REALTIME_ENV: str(EXECUTABLES[name].rt_priority)} if realtime else {}
+    return (env | {CPU_LATENCY_ENV: "0"} if cpu else env), cpu
 
 
 def _python(*args: str) -> list[str]:
     return [sys.executable, "-m", "fjm_control.tools.floors", *args]
 
 
-def measure_sleeper(seconds: float, realtime: bool = True) -> dict:
-    """The sleeper in a process of its own at the plant's priority (``realtime``): its jitter."""
-    env = {**os.environ, **_priority("plant_sim", realtime)}
+def measure_sleeper(seconds: float, realtime: bool = True, cpu_latency: bool | None = None) -> dict:
+    """The sleeper in a process of its own at the plant's priority (``realtime``) with the CPU
+    latency request ``fjm run`` would hold (``cpu_latency``: None) or not: its jitter."""
+    extra, cpu = _settings("plant_sim", realtime, cpu_latency)
+    env = {**os.environ, **extra}
     out = subprocess.run(_python("sleeper", "--seconds", str(seconds)), env=env, capture_output=True, text=True,
                          timeout=seconds + 60)
     if out.returncode != 0:
         raise RuntimeError(f"the sleeper failed ({out.returncode}): {out.stderr.strip()[-400:]}")
-    return json.loads(out.stdout)
+    return {**json.loads(out.stdout), "cpu_latency": cpu}
 
 
-def measure_ring(seconds: float, composed: bool, realtime: bool = True, transport: str | None = None) -> dict:
+def measure_ring(seconds: float, composed: bool, realtime: bool = True, transport: str | None = None,
+                 cpu_latency: bool | None = None) -> dict:
     """The ring of :data:`LOOP_CHAIN`'s nodes, separate or composed, in ``fjm run``'s environment
-    (private domain, ``transport``'s profile, the publication mode ``fjm run`` would choose)."""
+    (private domain, ``transport``'s profile, the publication mode and real-time settings ``fjm
+    run`` would choose; ``cpu_latency`` None: its default)."""
     import tempfile
 
     from fjm_control.tools.run import PUBLICATION_ENV, publication_choice, ros_env
@@ -215,12 +227,13 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
         env.setdefault("ROS_LOG_DIR", str(pathlib.Path(tmp) / "ros"))
         common = ("--nodes", str(size), "--seconds", str(seconds), "--out", str(out))
         if composed:
-            procs = [subprocess.Popen(_python("ring", "--index", "all", *common), env={**env, **_priority(
-                "composed", realtime)}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)]
+            procs = [subprocess.Popen(_python("ring", "--index", "all", *common),
+                                      env={**env, **_settings("composed", realtime, cpu_latency)[0]},
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)]
         else:
             procs = [subprocess.Popen(_python("ring", "--index", str(i), *common),
-                                      env={**env, **_priority(name, realtime)}, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.PIPE, text=True)
+                                      env={**env, **_settings(name, realtime, cpu_latency)[0]},
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                      for i, name in reversed(list(enumerate(LOOP_CHAIN)))]
         first = procs[-1]
         try:
@@ -234,7 +247,8 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
         res = json.loads(out.read_text())
     if not res["started"]:
         raise RuntimeError(f"no message came back round the ring within {START_TIMEOUT_S:g} s")
-    res.update(composed=composed, publication=env[PUBLICATION_ENV].lower())
+    res.update(composed=composed, publication=env[PUBLICATION_ENV].lower(),
+               cpu_latency=_settings(LOOP_CHAIN[0], realtime, cpu_latency)[1])
     return res
 
 
@@ -244,6 +258,8 @@ CASES: dict[str, tuple[Callable[[float], dict], int]] = {
     "ring_composed": (lambda s: measure_ring(s, composed=True), 0),
     "sleeper_busy": (measure_sleeper, BUSY_LOOPS),
     "ring_separate_busy": (lambda s: measure_ring(s, composed=False), BUSY_LOOPS),
+    "sleeper_cpu_idle": (lambda s: measure_sleeper(s, cpu_latency=False), 0),
+    "ring_separate_cpu_idle": (lambda s: measure_ring(s, composed=False, cpu_latency=False), 0),
 }
 """Part (j)'s measurements in the order they run: (measure for seconds, busy loops beside)."""
 
@@ -266,19 +282,22 @@ def _fmt(p: dict | None) -> str:
 
 def floors_table(res: dict) -> list[str]:
     """Part (j) as text."""
-    lines = ["Floors of this machine, the same run (nothing of the loop's work; the loop's executor, QoS, "
-             "transport and priorities; us)",
-             f"  {'measurement':<48} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
+    lines = ["Floors of this machine, the same run (nothing of the loop's work; 1 kHz, the loop's executor, "
+             "QoS, transport, priorities and CPU latency request; us)",
+             f"  {'measurement':<46} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
     for key, r in res.items():
-        busy = f" + {r['busy_loops']} busy" if r.get("busy_loops") else ""
+        busy = (f" + {r['busy_loops']} busy" if r.get("busy_loops") else "") + (
+            ", CPUs halt" if r.get("cpu_latency") is False else "")
         if key.startswith("sleeper"):
-            lines.append(f"  {'sleeper jitter, 1 kHz, plant priority' + busy:<48} {_fmt(r.get('jitter_us'))}  "
+            lines.append(f"  {'sleeper jitter, plant priority' + busy:<46} {_fmt(r.get('jitter_us'))}  "
                          f"{r['ticks']} ticks")
         else:
             what = "composed, one process" if r.get("composed") else "separate processes"
             label = f"ring of {r['nodes']} hops, {what}{busy}"
-            lines.append(f"  {label:<48} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
+            lines.append(f"  {label:<46} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
                          f"{r['publication']}")
+    if any(r.get("cpu_latency") is False for r in res.values()):
+        lines.append("  (CPUs halt: without the CPU latency request, the default before session 17)")
     return lines
 
 

@@ -40,8 +40,8 @@ from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.stacks import save_native_stacks
 from fjm_control.ros.entry import STACKS_SIGNAL, stop_signals_held
 from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S, TEARDOWN_SPIN
-from fjm_control.ros.realtime import (ENV as REALTIME_ENV, GC_ENV, GC_MODES as NODE_GC_MODES,
-                                     permitted as realtime_permitted)
+from fjm_control.ros.realtime import (CPU_LATENCY_ENV, ENV as REALTIME_ENV, GC_ENV, GC_MODES as NODE_GC_MODES,
+                                     cpu_latency_permitted, permitted as realtime_permitted)
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
 """The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
@@ -129,7 +129,9 @@ class RunSpec:
     controllers run against whatever already publishes the joint states (``fjm_driver`` on a rig, a
     third-party driver); ``transport``: see :data:`TRANSPORTS`; ``recorder_niceness`` sets the
     recorder's ``niceness`` (0-19; None keeps its default); ``publication``: Fast DDS's
-    publication mode in every node (:data:`PUBLICATION_MODES`; None: :func:`publication_choice`'s)."""
+    publication mode in every node (:data:`PUBLICATION_MODES`; None: :func:`publication_choice`'s);
+    ``cpu_latency``: every node holds a 0 µs CPU latency request while it runs, idle CPUs poll
+    (:mod:`fjm_control.ros.realtime`; None: :func:`cpu_latency_choice`'s)."""
 
     scheme: str
     duration: float
@@ -149,6 +151,7 @@ class RunSpec:
     transport: str | None = None
     recorder_niceness: int | None = None
     publication: str | None = None
+    cpu_latency: bool | None = None
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -506,6 +509,22 @@ def realtime_choice(asked: bool | None, lockstep: bool, permitted=realtime_permi
     return True, "default (permitted here)"
 
 
+def cpu_latency_choice(asked: bool | None, realtime: bool, permitted=cpu_latency_permitted) -> tuple[bool, str]:
+    """Whether a run's nodes hold a 0 µs CPU latency request, and why. ``asked``
+    (``--cpu-latency``/``--no-cpu-latency``) decides when given; by default a run whose nodes get
+    SCHED_FIFO (``realtime``) holds it where ``permitted()`` (None or the reason it is refused)
+    allows it: the CPUs' idle states were the largest part of a hop and of the sample clock's
+    jitter here (:mod:`fjm_control.ros.realtime`)."""
+    if asked is not None:
+        return asked, "--cpu-latency" if asked else "--no-cpu-latency"
+    if not realtime:
+        return False, "no SCHED_FIFO"
+    refused = permitted()
+    if refused is not None:
+        return False, f"not permitted here: {refused}"
+    return True, "default with SCHED_FIFO (permitted here)"
+
+
 @contextlib.contextmanager
 def scratch_dir(prefix: str):
     """A new directory in the temporary directory for a run's logs and bag: removed when the block
@@ -515,11 +534,13 @@ def scratch_dir(prefix: str):
     shutil.rmtree(d, ignore_errors=True)
 
 
-def realtime_env(name: str, on: bool, gc_mode: str, pin: bool = False) -> dict[str, str]:
+def realtime_env(name: str, on: bool, gc_mode: str, pin: bool = False, cpu_latency: bool = False) -> dict[str, str]:
     """The real-time variables of executable ``name``'s process (:mod:`fjm_control.ros.realtime`):
     its ``rt_priority`` when ``on`` (``pin``: the plant alone on the last CPU, the rest on the
-    others), and ``gc_mode`` unless ``normal``."""
+    others), a 0 µs CPU latency request with ``cpu_latency``, and ``gc_mode`` unless ``normal``."""
     out: dict[str, str] = {}
+    if cpu_latency:
+        out[CPU_LATENCY_ENV] = "0"
     if on:
         out[REALTIME_ENV] = str(EXECUTABLES[name].rt_priority)
         ncpu = os.cpu_count() or 1
@@ -547,6 +568,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     shm_before = shm_entries()
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
     rt_on, rt_why = realtime_choice(spec.realtime, lockstep)
+    cpu_on, cpu_why = cpu_latency_choice(spec.cpu_latency, rt_on)
     pub_mode, pub_why = publication_choice(spec.publication, spec.composed, env)
     env[PUBLICATION_ENV] = pub_mode.upper()
     gc_mode = spec.gc_mode if spec.gc_mode is not None else "normal"
@@ -572,7 +594,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             launches[f"idle_reader_{i}"] = [sys.executable, "-m", IDLE_READER]
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
-            penv = env if name.startswith("idle_reader") else env | realtime_env(name, rt_on, gc_mode, spec.pin)
+            penv = env if name.startswith("idle_reader") else env | realtime_env(name, rt_on, gc_mode, spec.pin, cpu_on)
             # Entry points take SIGINT/SIGTERM once they can (fjm_control/ros/entry.py); the idle
             # readers are plain modules.
             with stop_signals_held() if name in EXECUTABLES else contextlib.nullcontext():
@@ -580,6 +602,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                                                start_new_session=True)
         log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
             f"nodes {', '.join(procs)}; SCHED_FIFO {'on' if rt_on else 'off'}: {rt_why}; "
+            f"CPU latency request {'0 us' if cpu_on else 'off'}: {cpu_why}; "
             f"{pub_mode} publication: {pub_why}; logs in {logdir}")
 
     def done(r: Recording) -> bool:
@@ -652,6 +675,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
                       "fastdds_profile": env["FASTDDS_DEFAULT_PROFILES_FILE"],
                       "realtime": {"on": rt_on, "why": rt_why, "gc": gc_mode},
                       "publication": {"mode": pub_mode, "why": pub_why},
+                      "cpu_latency": {"on": cpu_on, "why": cpu_why},
                       "logs": str(logdir)}}
     if lockstep:
         result["run"]["speed_x_realtime"] = duration / wall
@@ -786,13 +810,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--publication", choices=PUBLICATION_MODES, default=None,
                     help="Fast DDS publication mode of every node; default: asynchronous with --composed, "
                          f"synchronous otherwise, unless {PUBLICATION_ENV} is set")
+    ap.add_argument("--cpu-latency", action=argparse.BooleanOptionalAction, default=None,
+                    help="every node holds a 0 us CPU latency request (/dev/cpu_dma_latency: idle CPUs poll, "
+                         "never halt) while it runs; default: on with SCHED_FIFO where permitted")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print
     try:
         spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
-                       transport=a.transport, publication=a.publication)
+                       transport=a.transport, publication=a.publication, cpu_latency=a.cpu_latency)
         with bar(spec.duration, "fjm run", enabled=not a.json, unit="s") as shown:
             result = run(spec, log if a.json else shown.write, progress=lambda s: shown.update(s - shown.n))
     except (ValueError, FileNotFoundError, RuntimeError) as exc:

@@ -4,11 +4,12 @@ the middleware starts, refusals reported; and ``fjm run``'s choice of them."""
 from __future__ import annotations
 
 import os
+import struct
 
 import pytest
 
 from fjm_control.ros import realtime, spin
-from fjm_control.tools.run import RT_PROBE_PRIORITY, realtime_choice
+from fjm_control.tools.run import RT_PROBE_PRIORITY, cpu_latency_choice, realtime_choice
 
 
 @pytest.mark.parametrize("text,want", [
@@ -103,7 +104,8 @@ def test_the_request_is_applied_before_the_middleware_starts(monkeypatch):
     assert order == [("apply", 50), ("init",)]
 
 
-@pytest.mark.parametrize("var, text", [(realtime.ENV, "fast"), (realtime.GC_ENV, "sometimes")])
+@pytest.mark.parametrize("var, text", [(realtime.ENV, "fast"), (realtime.GC_ENV, "sometimes"),
+                                       (realtime.CPU_LATENCY_ENV, "soon")])
 def test_bad_real_time_variables_exit_2_naming_the_variable_before_the_middleware_starts(monkeypatch, capsys,
                                                                                        var, text):
     monkeypatch.setenv(var, text)
@@ -111,6 +113,66 @@ def test_bad_real_time_variables_exit_2_naming_the_variable_before_the_middlewar
     assert spin.run_nodes([], ["x"], "prog") == 2
     err = capsys.readouterr().err
     assert err.startswith(f"prog: {var}={text!r}") and "Traceback" not in err
+
+
+@pytest.mark.parametrize("text, want", [(None, None), ("", None), (" ", None), ("0", 0), ("50", 50)])
+def test_the_cpu_latency_request_parses(text, want):
+    assert realtime.parse_cpu_latency(text) == want
+
+
+@pytest.mark.parametrize("text", ["soon", "-1", "1.5", "3000000000"])
+def test_the_cpu_latency_request_refuses_bad_text_naming_the_variable(text):
+    with pytest.raises(ValueError, match=realtime.CPU_LATENCY_ENV):
+        realtime.parse_cpu_latency(text)
+
+
+@pytest.fixture
+def no_held_request():
+    yield
+    while realtime._held_cpu_latency:
+        os.close(realtime._held_cpu_latency.pop())
+
+
+def test_a_cpu_latency_request_is_written_and_held_open_and_a_new_one_replaces_it(tmp_path, no_held_request):
+    first, second = tmp_path / "first", tmp_path / "second"
+    first.touch()
+    second.touch()
+    assert realtime.hold_cpu_latency(7, str(first)) is None
+    fd = realtime._held_cpu_latency[0]
+    assert first.read_bytes() == struct.pack("=i", 7)
+    assert realtime.hold_cpu_latency(0, str(second)) is None
+    assert second.read_bytes() == struct.pack("=i", 0) and len(realtime._held_cpu_latency) == 1
+    with pytest.raises(OSError):
+        os.fstat(fd)
+    missing = tmp_path / "none"
+    why = realtime.hold_cpu_latency(0, str(missing))
+    assert why.startswith(f"CPU latency 0 us ({missing}): No such file") and len(realtime._held_cpu_latency) == 1
+    assert realtime.cpu_latency_permitted(str(second)) is None
+    assert "does not exist" in realtime.cpu_latency_permitted(str(missing))
+
+
+def test_the_cpu_latency_request_comes_from_the_environment_and_a_refusal_is_reported(monkeypatch):
+    monkeypatch.setenv(realtime.CPU_LATENCY_ENV, "0")
+    monkeypatch.delenv(realtime.ENV, raising=False)
+    req, _ = realtime.from_environment()
+    assert req == realtime.Request(cpu_latency_us=0)
+    asked = []
+    monkeypatch.setattr(realtime, "hold_cpu_latency", lambda us: asked.append(us) or "denied")
+    assert realtime.apply(req) == ["denied"] and asked == [0]
+    assert realtime.apply(realtime.Request()) == [] and asked == [0]
+
+
+@pytest.mark.parametrize("asked, fifo, refused, want", [
+    (None, True, None, (True, "default with SCHED_FIFO (permitted here)")),
+    (None, True, "not writable", (False, "not permitted here: not writable")),
+    (None, False, None, (False, "no SCHED_FIFO")),
+    (True, False, "not writable", (True, "--cpu-latency")),
+    (False, True, None, (False, "--no-cpu-latency")),
+])
+def test_fjm_run_holds_the_cpu_latency_request_with_sched_fifo_where_permitted(asked, fifo, refused, want):
+    probed = []
+    assert cpu_latency_choice(asked, fifo, lambda: probed.append(1) or refused) == want
+    assert probed == ([1] if asked is None and fifo else [])
 
 
 def _policies(pid: int) -> dict[str, set[tuple[int, int]]]:

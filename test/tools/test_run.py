@@ -221,7 +221,7 @@ def test_a_scratch_directory_is_removed_after_a_run_and_kept_when_it_fails(tmp_p
 
 def test_each_node_gets_its_priority_and_the_gc_mode_only_when_asked():
     from fjm_control.core.graph import EXECUTABLES
-    from fjm_control.ros.realtime import ENV, GC_ENV
+    from fjm_control.ros.realtime import CPU_LATENCY_ENV, ENV, GC_ENV
     from fjm_control.tools.run import realtime_env
 
     assert realtime_env("plant_sim", True, "freeze") == {ENV: "60", GC_ENV: "freeze"}
@@ -229,6 +229,7 @@ def test_each_node_gets_its_priority_and_the_gc_mode_only_when_asked():
     assert realtime_env("pd_flc", False, "normal") == {}
     assert realtime_env("mixer", False, "off") == {GC_ENV: "off"}
     assert realtime_env("mixer", True, "normal", pin=True)[ENV].startswith("50:")
+    assert realtime_env("mixer", True, "normal", cpu_latency=True) == {ENV: "50", CPU_LATENCY_ENV: "0"}
 
 
 @pytest.mark.parametrize("asked, composed, environ, want", [
