@@ -17,8 +17,10 @@ latency exceeds it; at 0 an idle CPU polls instead of halting. Every hop of the 
 thread, often on an idle CPU, and on a VM a halted vCPU is woken through the host: here a bare
 1 kHz sleeper's jitter p99 was 65-87 µs without the request and 15-17 µs with it, and a bare ring of
 three processes' latency p50 442-465 µs against 167-322 µs (docs/performance.md, "Session 17").
-The cost: idle CPUs spin while the process runs (power; on a VM, host CPU time). The kernel drops
-the request when the file is closed, at the latest when the process ends, however it ends.
+The costs: idle CPUs spin while the process runs (power; on a VM, host CPU time), and on this VM
+a polling vCPU was taken away by the host for 3-8 ms now and then, which raised the loop's stale
+samples and maxima; so ``fjm run`` asks for it only with ``--cpu-latency``. The kernel drops the
+request when the file is closed, at the latest when the process ends, however it ends.
 """
 
 from __future__ import annotations
@@ -112,15 +114,6 @@ def hold_cpu_latency(us: int, device: str = CPU_LATENCY_DEVICE) -> str | None:
         os.close(_held_cpu_latency.pop())
     _held_cpu_latency.append(fd)
     return None
-
-
-def cpu_latency_permitted(device: str = CPU_LATENCY_DEVICE) -> str | None:
-    """None when this process may write ``device``; otherwise why not."""
-    if os.access(device, os.W_OK):
-        return None
-    if not os.path.exists(device):
-        return f"{device} does not exist (not Linux, or no PM QoS)"
-    return f"{device} is not writable here (root by default)"
 
 
 def apply(req: Request) -> list[str]:

@@ -142,9 +142,9 @@ FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, o
                                                       "separate_ten_deep", "separate_bag_ten_deep",
                                                       "separate_pinned", "composed", "composed_normal",
                                                       "composed_bag", "composed_bag_normal", "composed_sync",
-                                                      "composed_bag_sync", "separate_cpu_idle",
-                                                      "separate_bag_cpu_idle", "separate_bag_busy_cpu_idle",
-                                                      "composed_cpu_idle", "composed_bag_cpu_idle"),
+                                                      "composed_bag_sync", "separate_cpu_latency",
+                                                      "separate_bag_cpu_latency", "separate_bag_busy_cpu_latency",
+                                                      "composed_cpu_latency", "composed_bag_cpu_latency"),
                 stall_kills=20)
 QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
                  graph_s=3.0, scale_s=2.0, variants=("separate", "separate_bag", "composed"), stall_kills=4,
@@ -198,17 +198,17 @@ VARIANTS: dict[str, dict] = {
     "composed_bag_normal": {"composed": True, "bag": True, "realtime": False},
     "composed_sync": {"composed": True, "publication": "synchronous"},
     "composed_bag_sync": {"composed": True, "bag": True, "publication": "synchronous"},
-    "separate_cpu_idle": {"cpu_latency": False},
-    "separate_bag_cpu_idle": {"bag": True, "cpu_latency": False},
-    "separate_bag_busy_cpu_idle": {"bag": True, "busy": 2, "cpu_latency": False},
-    "composed_cpu_idle": {"composed": True, "cpu_latency": False},
-    "composed_bag_cpu_idle": {"composed": True, "bag": True, "cpu_latency": False},
+    "separate_cpu_latency": {"cpu_latency": True},
+    "separate_bag_cpu_latency": {"bag": True, "cpu_latency": True},
+    "separate_bag_busy_cpu_latency": {"bag": True, "busy": 2, "cpu_latency": True},
+    "composed_cpu_latency": {"composed": True, "cpu_latency": True},
+    "composed_bag_cpu_latency": {"composed": True, "bag": True, "cpu_latency": True},
 }
 """Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields).
 Each runs with ``fjm run``'s defaults but for its fields (SCHED_FIFO where permitted);
 ``*_normal`` is the same at normal priority (``--no-realtime``, the default before session 15);
-``composed*_sync`` publishes synchronously (the default before session 16); ``*_cpu_idle`` holds no
-CPU latency request, so idle CPUs halt (the default before session 17)."""
+``composed*_sync`` publishes synchronously (the default before session 16); ``*_cpu_latency`` holds
+a 0 µs CPU latency request in every node, so idle CPUs poll (``--cpu-latency``)."""
 RATES_HZ = (1000.0, 2000.0, 5000.0)
 IDLE_READERS = (1, 2, 4)
 

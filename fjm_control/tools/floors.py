@@ -1,7 +1,7 @@
 """``fjm bench`` part (j): this machine's floors under the live loop's latency and jitter targets.
 
 Two measurements with nothing of the loop's work in them, run with the loop's own settings
-(executor, QoS, Fast DDS profile, publication mode, SCHED_FIFO priorities, CPU latency request):
+(executor, QoS, Fast DDS profile, publication mode, SCHED_FIFO priorities):
 
 * ``sleeper``: one thread at the plant's priority sleeping to absolute deadlines on a 1 kHz
   grid, the plant's :class:`~fjm_plant_sim.clock.SampleClock` with nothing to call. Its
@@ -17,8 +17,8 @@ Two measurements with nothing of the loop's work in them, run with the loop's ow
   :data:`BUSY_LOOPS` ``yes > /dev/null`` at normal priority, as the busy-loop target runs the graph:
   what SCHED_FIFO leaves of a wake-up's delay when every core has a normal-priority hog (on this
   VM, the host's share of the vCPUs).
-* ``sleeper_cpu_idle`` and ``ring_separate_cpu_idle``: the same without the CPU latency request
-  (:mod:`fjm_control.ros.realtime`), the default before session 17: idle CPUs halt.
+* ``*_cpu_latency``: the sleeper and the rings with a 0 µs CPU latency request in every process
+  (:mod:`fjm_control.ros.realtime`, ``fjm run --cpu-latency``): idle CPUs poll.
 
 The messages sent in the first :data:`WARM_S` s after the first return are not counted; then
 ``sent`` counts those sent over ``seconds`` s and ``returned`` those of them that came back (the
@@ -189,7 +189,7 @@ def _settings(name: str, realtime: bool, cpu_latency: bool | None) -> tuple[dict
     them (``cpu_latency`` None: its default), and whether the CPU latency request is among them."""
     from fjm_control.tools.run import cpu_latency_choice
 
-    cpu = cpu_latency_choice(cpu_latency, realtime)[0]
+    cpu = cpu_latency_choice(cpu_latency)[0]
     env = {REALTIME_ENV: str(EXECUTABLES[name].rt_priority)} if realtime else {}
     return (env | {CPU_LATENCY_ENV: "0"} if cpu else env), cpu
 
@@ -258,8 +258,9 @@ CASES: dict[str, tuple[Callable[[float], dict], int]] = {
     "ring_composed": (lambda s: measure_ring(s, composed=True), 0),
     "sleeper_busy": (measure_sleeper, BUSY_LOOPS),
     "ring_separate_busy": (lambda s: measure_ring(s, composed=False), BUSY_LOOPS),
-    "sleeper_cpu_idle": (lambda s: measure_sleeper(s, cpu_latency=False), 0),
-    "ring_separate_cpu_idle": (lambda s: measure_ring(s, composed=False, cpu_latency=False), 0),
+    "sleeper_cpu_latency": (lambda s: measure_sleeper(s, cpu_latency=True), 0),
+    "ring_separate_cpu_latency": (lambda s: measure_ring(s, composed=False, cpu_latency=True), 0),
+    "ring_composed_cpu_latency": (lambda s: measure_ring(s, composed=True, cpu_latency=True), 0),
 }
 """Part (j)'s measurements in the order they run: (measure for seconds, busy loops beside)."""
 
@@ -283,11 +284,11 @@ def _fmt(p: dict | None) -> str:
 def floors_table(res: dict) -> list[str]:
     """Part (j) as text."""
     lines = ["Floors of this machine, the same run (nothing of the loop's work; 1 kHz, the loop's executor, "
-             "QoS, transport, priorities and CPU latency request; us)",
+             "QoS, transport and priorities; us)",
              f"  {'measurement':<46} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
     for key, r in res.items():
         busy = (f" + {r['busy_loops']} busy" if r.get("busy_loops") else "") + (
-            ", CPUs halt" if r.get("cpu_latency") is False else "")
+            ", CPUs poll" if r.get("cpu_latency") else "")
         if key.startswith("sleeper"):
             lines.append(f"  {'sleeper jitter, plant priority' + busy:<46} {_fmt(r.get('jitter_us'))}  "
                          f"{r['ticks']} ticks")
@@ -296,8 +297,8 @@ def floors_table(res: dict) -> list[str]:
             label = f"ring of {r['nodes']} hops, {what}{busy}"
             lines.append(f"  {label:<46} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
                          f"{r['publication']}")
-    if any(r.get("cpu_latency") is False for r in res.values()):
-        lines.append("  (CPUs halt: without the CPU latency request, the default before session 17)")
+    if any(r.get("cpu_latency") for r in res.values()):
+        lines.append("  (CPUs poll: a 0 us CPU latency request in every process, fjm run --cpu-latency)")
     return lines
 
 

@@ -146,10 +146,10 @@ def _busy_met(g: dict) -> bool:
     return g["rate_hz"] >= 995.0 and _lat(g, "max") < _margin_us()
 
 
-BEFORE = (("_normal", "normal priority"), ("_cpu_idle", "no CPU latency request"))
-"""The earlier settings a row prints beside its own: (variant suffix, what it is). ``_normal``:
-normal priority, the default before session 15; ``_cpu_idle``: SCHED_FIFO but idle CPUs halt, the
-default before session 17."""
+BEFORE = (("_normal", "normal priority"), ("_cpu_latency", "0 us CPU latency request"))
+"""The earlier settings and the alternatives a row prints beside its own: (variant suffix, what it
+is). ``_normal``: normal priority, the default before session 15; ``_cpu_latency``: every node
+holds a 0 µs CPU latency request (``--cpu-latency``)."""
 
 
 def _graph_row(variant: str, text: Callable[[dict], str], met: Callable[[dict], bool],

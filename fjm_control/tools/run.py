@@ -41,7 +41,7 @@ from fjm_control.tools.stacks import save_native_stacks
 from fjm_control.ros.entry import STACKS_SIGNAL, stop_signals_held
 from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S, TEARDOWN_SPIN
 from fjm_control.ros.realtime import (CPU_LATENCY_ENV, ENV as REALTIME_ENV, GC_ENV, GC_MODES as NODE_GC_MODES,
-                                     cpu_latency_permitted, permitted as realtime_permitted)
+                                     permitted as realtime_permitted)
 
 IDLE_READER = "fjm_control.nodes.idle_reader"
 """The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
@@ -131,7 +131,7 @@ class RunSpec:
     recorder's ``niceness`` (0-19; None keeps its default); ``publication``: Fast DDS's
     publication mode in every node (:data:`PUBLICATION_MODES`; None: :func:`publication_choice`'s);
     ``cpu_latency``: every node holds a 0 µs CPU latency request while it runs, idle CPUs poll
-    (:mod:`fjm_control.ros.realtime`; None: :func:`cpu_latency_choice`'s)."""
+    (:mod:`fjm_control.ros.realtime`; None: :func:`cpu_latency_choice`'s, off)."""
 
     scheme: str
     duration: float
@@ -509,20 +509,15 @@ def realtime_choice(asked: bool | None, lockstep: bool, permitted=realtime_permi
     return True, "default (permitted here)"
 
 
-def cpu_latency_choice(asked: bool | None, realtime: bool, permitted=cpu_latency_permitted) -> tuple[bool, str]:
-    """Whether a run's nodes hold a 0 µs CPU latency request, and why. ``asked``
-    (``--cpu-latency``/``--no-cpu-latency``) decides when given; by default a run whose nodes get
-    SCHED_FIFO (``realtime``) holds it where ``permitted()`` (None or the reason it is refused)
-    allows it: the CPUs' idle states were the largest part of a hop and of the sample clock's
-    jitter here (:mod:`fjm_control.ros.realtime`)."""
-    if asked is not None:
-        return asked, "--cpu-latency" if asked else "--no-cpu-latency"
-    if not realtime:
-        return False, "no SCHED_FIFO"
-    refused = permitted()
-    if refused is not None:
-        return False, f"not permitted here: {refused}"
-    return True, "default with SCHED_FIFO (permitted here)"
+def cpu_latency_choice(asked: bool | None) -> tuple[bool, str]:
+    """Whether a run's nodes hold a 0 µs CPU latency request, and why: ``--cpu-latency`` /
+    ``--no-cpu-latency`` (``asked``), by default not. Idle CPUs then poll, which cut the hops here
+    (a bare ring's median by a third to two thirds), but on this VM a polling vCPU was taken away
+    by the host for 3-8 ms now and then: the stale samples and the maxima rose in the recorded
+    configurations (docs/performance.md, "Session 17"; :mod:`fjm_control.ros.realtime`)."""
+    if asked is None:
+        return False, "default (off)"
+    return asked, "--cpu-latency" if asked else "--no-cpu-latency"
 
 
 @contextlib.contextmanager
@@ -568,7 +563,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     shm_before = shm_entries()
     rate = spec.rate_hz if spec.rate_hz is not None else 1000.0
     rt_on, rt_why = realtime_choice(spec.realtime, lockstep)
-    cpu_on, cpu_why = cpu_latency_choice(spec.cpu_latency, rt_on)
+    cpu_on, cpu_why = cpu_latency_choice(spec.cpu_latency)
     pub_mode, pub_why = publication_choice(spec.publication, spec.composed, env)
     env[PUBLICATION_ENV] = pub_mode.upper()
     gc_mode = spec.gc_mode if spec.gc_mode is not None else "normal"
@@ -812,7 +807,7 @@ def main(argv: list[str] | None = None) -> int:
                          f"synchronous otherwise, unless {PUBLICATION_ENV} is set")
     ap.add_argument("--cpu-latency", action=argparse.BooleanOptionalAction, default=None,
                     help="every node holds a 0 us CPU latency request (/dev/cpu_dma_latency: idle CPUs poll, "
-                         "never halt) while it runs; default: on with SCHED_FIFO where permitted")
+                         "never halt) while it runs; default: off (docs/interfaces.md, Real-time settings)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print

@@ -58,8 +58,8 @@ from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
 from fjm_plant_sim.stats import GAP_S
 from fjm_control.ros.entry import stop_signals_held
 from fjm_control.tools.shm import clean_shm, shm_entries
-from fjm_control.tools.run import (TRANSPORTS, RunSpec, command, cpu_latency_choice, node_args, realtime_choice,
-                                   realtime_env, ros_env, stop_all)
+from fjm_control.tools.run import (TRANSPORTS, RunSpec, command, node_args, realtime_choice, realtime_env,
+                                   ros_env, stop_all)
 
 SCHEME = "pd_flc_flc"
 VICTIMS = ("mixer", "zvdd_shaper", "pd_flc", "nc_flc", "reference")
@@ -260,7 +260,6 @@ class KillGraph:
         self.env = ros_env(spec.transport)
         self.env["ROS_LOG_DIR"] = str(logdir / "ros")
         self.realtime, _ = realtime_choice(None, False)
-        self.cpu_latency, _ = cpu_latency_choice(None, self.realtime)
         readers = sum(n in SAMPLE_READERS for n in NODES) + 1
         self.overrides = {"plant_sim": {"wait_for_subscribers": str(readers)}}
         self.procs: dict[str, subprocess.Popen] = {}
@@ -272,8 +271,7 @@ class KillGraph:
         log = open(self.logdir / f"{name}.{k}.log", "w")
         cmd = command(name) + node_args(name, self.run_spec, self.logdir, self.overrides.get(name))
         with stop_signals_held():
-            self.procs[name] = subprocess.Popen(cmd, env=self.env | realtime_env(name, self.realtime, "normal",
-                                                                                 cpu_latency=self.cpu_latency),
+            self.procs[name] = subprocess.Popen(cmd, env=self.env | realtime_env(name, self.realtime, "normal"),
                                                 stdout=log, stderr=subprocess.STDOUT,
                                                 start_new_session=True)
 

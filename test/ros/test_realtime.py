@@ -147,8 +147,6 @@ def test_a_cpu_latency_request_is_written_and_held_open_and_a_new_one_replaces_i
     missing = tmp_path / "none"
     why = realtime.hold_cpu_latency(0, str(missing))
     assert why.startswith(f"CPU latency 0 us ({missing}): No such file") and len(realtime._held_cpu_latency) == 1
-    assert realtime.cpu_latency_permitted(str(second)) is None
-    assert "does not exist" in realtime.cpu_latency_permitted(str(missing))
 
 
 def test_the_cpu_latency_request_comes_from_the_environment_and_a_refusal_is_reported(monkeypatch):
@@ -162,17 +160,10 @@ def test_the_cpu_latency_request_comes_from_the_environment_and_a_refusal_is_rep
     assert realtime.apply(realtime.Request()) == [] and asked == [0]
 
 
-@pytest.mark.parametrize("asked, fifo, refused, want", [
-    (None, True, None, (True, "default with SCHED_FIFO (permitted here)")),
-    (None, True, "not writable", (False, "not permitted here: not writable")),
-    (None, False, None, (False, "no SCHED_FIFO")),
-    (True, False, "not writable", (True, "--cpu-latency")),
-    (False, True, None, (False, "--no-cpu-latency")),
-])
-def test_fjm_run_holds_the_cpu_latency_request_with_sched_fifo_where_permitted(asked, fifo, refused, want):
-    probed = []
-    assert cpu_latency_choice(asked, fifo, lambda: probed.append(1) or refused) == want
-    assert probed == ([1] if asked is None and fifo else [])
+@pytest.mark.parametrize("asked, want", [(None, (False, "default (off)")), (True, (True, "--cpu-latency")),
+                                         (False, (False, "--no-cpu-latency"))])
+def test_fjm_run_holds_the_cpu_latency_request_only_when_asked(asked, want):
+    assert cpu_latency_choice(asked) == want
 
 
 def _policies(pid: int) -> dict[str, set[tuple[int, int]]]:

@@ -27,7 +27,7 @@ FLOORS = {"sleeper": {"seconds": 30.0, "ticks": 30000, "refused": [],
           "ring_separate_busy": {"nodes": 3, "composed": False, "sent": 30000, "returned": 29990, "altered": 0, "busy_loops": 2,
                                  "publication": "synchronous",
                                  "latency_us": {"p50": 470.0, "p99": 900.0, "max": 6100.4}},
-          "sleeper_cpu_idle": {"seconds": 30.0, "ticks": 30000, "refused": [], "busy_loops": 0, "cpu_latency": False,
+          "sleeper_cpu_latency": {"seconds": 30.0, "ticks": 30000, "refused": [], "busy_loops": 0, "cpu_latency": True,
                                "jitter_us": {"p50": 6.0, "p99": 80.0, "max": 700.0}}}
 
 
@@ -38,8 +38,8 @@ def test_the_floors_table_has_one_line_per_measurement():
     assert "ring of 3 hops, composed, one process" in lines[4] and lines[4].split()[-6:-3] == ["280", "420", "1500"]
     assert "sleeper jitter, plant priority + 2 busy" in lines[5] and lines[5].split()[-5:-2] == ["5", "90", "4200"]
     assert "ring of 3 hops, separate processes + 2 busy" in lines[6] and "29990/30000" in lines[6]
-    assert "sleeper jitter, plant priority, CPUs halt" in lines[7] and lines[7].split()[-5:-2] == ["6", "80", "700"]
-    assert lines[8] == "  (CPUs halt: without the CPU latency request, the default before session 17)"
+    assert "sleeper jitter, plant priority, CPUs poll" in lines[7] and lines[7].split()[-5:-2] == ["6", "80", "700"]
+    assert lines[8] == "  (CPUs poll: a 0 us CPU latency request in every process, fjm run --cpu-latency)"
     assert len(lines) == 9
     assert len(floors.floors_table({"sleeper": FLOORS["sleeper"]})) == 3
 

@@ -169,8 +169,8 @@ def test_composed_with_a_recorder_prints_synchronous_publication_beside():
     assert sync.startswith("synchronous publication, the default before session 16: p99 600 us")
 
 
-def test_a_row_prints_the_run_without_the_cpu_latency_request_beside():
-    res = {"variants": {"separate": variant(p99=450.0), "separate_cpu_idle": variant(p99=820.0, jit=90.0)}}
+def test_a_row_prints_the_run_with_the_cpu_latency_request_beside():
+    res = {"variants": {"separate": variant(p99=820.0, jit=90.0), "separate_cpu_latency": variant(p99=450.0)}}
     line = next(x for x in targets_table(res) if x[2:40].strip() == "separate processes")
-    own, idle = line.split(" (no CPU latency request: ")
-    assert "p99 450 us" in own and idle.startswith("p99 820 us, jitter p99 90 us")
+    own, polling = line.split(" (0 us CPU latency request: ")
+    assert "p99 820 us, jitter p99 90 us" in own and polling.startswith("p99 450 us")
