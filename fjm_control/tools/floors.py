@@ -159,8 +159,9 @@ def ring_node_class():
             if len(msg.effort) != 1 or not 1 <= msg.effort[0] <= self._seq or msg.effort[0] % 1.0:
                 self._mismatch += 1
             if self._counting_from is None:
-                self._counting_from = now + int(WARM_S * 1e9)
-                self._end = self._counting_from + int(self.seconds * 1e9)
+                start = now + int(WARM_S * 1e9)
+                self._end = start + int(self.seconds * 1e9)
+                self._counting_from = start
             if sent >= self._end:
                 self.finished = True
             elif sent >= self._counting_from:
