@@ -225,11 +225,18 @@ class LoopStats:
         if len(self.tick_s) > 2:
             ticks = np.asarray(self.tick_s)
             out["rate_hz"] = float((len(ticks) - 1) / (ticks[-1] - ticks[0]))
-            out["jitter_us"] = _percentiles(np.abs(np.diff(ticks) - self.dt) * 1e6)
+            out["jitter_us"] = percentiles(jitter_us(ticks, self.dt))
         if self.latency_s:
-            out["latency_us"] = _percentiles(np.asarray(self.latency_s) * 1e6)
+            out["latency_us"] = percentiles(np.asarray(self.latency_s) * 1e6)
         return out
 
 
-def _percentiles(v: np.ndarray) -> dict[str, float]:
+def percentiles(v: np.ndarray) -> dict[str, float]:
+    """``{"p50", "p99", "max"}`` of the non-empty ``v``."""
+    v = np.asarray(v, dtype=float)
     return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "max": float(v.max())}
+
+
+def jitter_us(ticks_s: np.ndarray, period_s: float) -> np.ndarray:
+    """|tick interval - period| in µs of the monotonic tick times ``ticks_s`` (s)."""
+    return np.abs(np.diff(np.asarray(ticks_s, dtype=float)) - period_s) * 1e6

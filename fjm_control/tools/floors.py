@@ -41,8 +41,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from fjm_control.core.cdr import HubWriter, decode_joint_state
-from fjm_control.core.graph import EXECUTABLES
-from fjm_control.ros.realtime import CPU_LATENCY_ENV, ENV as REALTIME_ENV
+from fjm_plant_sim.stats import jitter_us, percentiles as plant_percentiles
 
 LOOP_CHAIN = ("plant_sim", "pd_flc", "mixer")
 """The loop's hops the ring stands for; each ring node takes the SCHED_FIFO priority of its node."""
@@ -69,16 +68,9 @@ def busy_loops(n: int) -> Iterator[None]:
 
 
 def percentiles(values_us: np.ndarray) -> dict[str, float] | None:
-    """``{"p50", "p99", "max"}`` of ``values_us``; None when empty."""
+    """The plant's ``{"p50", "p99", "max"}`` of ``values_us``; None when empty."""
     v = np.asarray(values_us, dtype=float)
-    if v.size == 0:
-        return None
-    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "max": float(v.max())}
-
-
-def jitter_us(ticks_s: np.ndarray, period_s: float) -> np.ndarray:
-    """|tick interval - period| in µs of the monotonic tick times ``ticks_s`` (s)."""
-    return np.abs(np.diff(np.asarray(ticks_s, dtype=float)) - period_s) * 1e6
+    return plant_percentiles(v) if v.size else None
 
 
 def sleep_ticks(seconds: float, period_s: float = 1e-3) -> np.ndarray:
@@ -185,14 +177,13 @@ def ring_node_class():
     return RingNode
 
 
-def _settings(name: str, realtime: bool, cpu_latency: bool | None) -> tuple[dict[str, str], bool]:
-    """The real-time variables of a process standing for node ``name``, as ``fjm run`` would set
-    them (``cpu_latency`` None: its default), and whether the CPU latency request is among them."""
-    from fjm_control.tools.run import cpu_latency_choice
+def _realtime_env(name: str, realtime: bool, cpu_latency: bool | None) -> tuple[dict[str, str], bool]:
+    """``fjm run``'s real-time variables for executable ``name`` (``cpu_latency`` None: its
+    default), and whether the CPU latency request is among them."""
+    from fjm_control.tools.run import cpu_latency_choice, realtime_env
 
     cpu = cpu_latency_choice(cpu_latency)[0]
-    env = {REALTIME_ENV: str(EXECUTABLES[name].rt_priority)} if realtime else {}
-    return (env | {CPU_LATENCY_ENV: "0"} if cpu else env), cpu
+    return realtime_env(name, realtime, "normal", cpu_latency=cpu), cpu
 
 
 def _python(*args: str) -> list[str]:
@@ -202,7 +193,7 @@ def _python(*args: str) -> list[str]:
 def measure_sleeper(seconds: float, realtime: bool = True, cpu_latency: bool | None = None) -> dict:
     """The sleeper in a process of its own at the plant's priority (``realtime``) with the CPU
     latency request ``fjm run`` would hold (``cpu_latency``: None) or not: its jitter."""
-    extra, cpu = _settings("plant_sim", realtime, cpu_latency)
+    extra, cpu = _realtime_env("plant_sim", realtime, cpu_latency)
     env = {**os.environ, **extra}
     out = subprocess.run(_python("sleeper", "--seconds", str(seconds)), env=env, capture_output=True, text=True,
                          timeout=seconds + 60)
@@ -220,6 +211,7 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
 
     from fjm_control.tools.run import PUBLICATION_ENV, publication_choice, ros_env
 
+    cpu = _realtime_env(LOOP_CHAIN[0], realtime, cpu_latency)[1]
     env = ros_env(transport)
     env[PUBLICATION_ENV] = publication_choice(None, composed, env)[0].upper()
     size = len(LOOP_CHAIN)
@@ -229,11 +221,11 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
         common = ("--nodes", str(size), "--seconds", str(seconds), "--out", str(out))
         if composed:
             procs = [subprocess.Popen(_python("ring", "--index", "all", *common),
-                                      env={**env, **_settings("composed", realtime, cpu_latency)[0]},
+                                      env={**env, **_realtime_env("composed", realtime, cpu_latency)[0]},
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)]
         else:
             procs = [subprocess.Popen(_python("ring", "--index", str(i), *common),
-                                      env={**env, **_settings(name, realtime, cpu_latency)[0]},
+                                      env={**env, **_realtime_env(name, realtime, cpu_latency)[0]},
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                      for i, name in reversed(list(enumerate(LOOP_CHAIN)))]
         first = procs[-1]
@@ -248,8 +240,7 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
         res = json.loads(out.read_text())
     if not res["started"]:
         raise RuntimeError(f"no message came back round the ring within {START_TIMEOUT_S:g} s")
-    res.update(composed=composed, publication=env[PUBLICATION_ENV].lower(),
-               cpu_latency=_settings(LOOP_CHAIN[0], realtime, cpu_latency)[1])
+    res.update(composed=composed, publication=env[PUBLICATION_ENV].lower(), cpu_latency=cpu)
     return res
 
 
@@ -286,17 +277,17 @@ def floors_table(res: dict) -> list[str]:
     """Part (j) as text."""
     lines = ["Floors of this machine, the same run (nothing of the loop's work; 1 kHz, the loop's executor, "
              "QoS, transport and priorities; us)",
-             f"  {'measurement':<46} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
+             f"  {'measurement':<52} {'p50':>6} {'p99':>6} {'max':>7}  counts"]
     for key, r in res.items():
         busy = (f" + {r['busy_loops']} busy" if r.get("busy_loops") else "") + (
             ", CPUs poll" if r.get("cpu_latency") else "")
         if key.startswith("sleeper"):
-            lines.append(f"  {'sleeper jitter, plant priority' + busy:<46} {_fmt(r.get('jitter_us'))}  "
+            lines.append(f"  {'sleeper jitter, plant priority' + busy:<52} {_fmt(r.get('jitter_us'))}  "
                          f"{r['ticks']} ticks")
         else:
             what = "composed, one process" if r.get("composed") else "separate processes"
             label = f"ring of {r['nodes']} hops, {what}{busy}"
-            lines.append(f"  {label:<46} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
+            lines.append(f"  {label:<52} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
                          f"{r['publication']}")
     if any(r.get("cpu_latency") for r in res.values()):
         lines.append("  (CPUs poll: a 0 us CPU latency request in every process, fjm run --cpu-latency)")

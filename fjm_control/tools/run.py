@@ -34,7 +34,7 @@ from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.evaluation import paper_metrics
 from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
-from fjm_plant_sim.stats import series_file
+from fjm_plant_sim.stats import jitter_us, percentiles, series_file
 from fjm_control.tools.progress import bar
 from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.stacks import save_native_stacks
@@ -688,10 +688,6 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     return result
 
 
-def _percentiles(v: np.ndarray) -> dict[str, float]:
-    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)), "max": float(v.max())}
-
-
 def windowed_timing(plant_stats: dict, path: str, start: int, end: int, period: float) -> dict:
     """``plant_stats`` with ``latency_us`` and ``jitter_us`` (|tick interval - ``period``|, s) over
     the samples stamped in ``[start, end)`` (ns, the response window), from the plant's series
@@ -707,11 +703,11 @@ def windowed_timing(plant_stats: dict, path: str, start: int, end: int, period: 
     latency = series["latency_s"][(series["stamp_ns"] >= start) & (series["stamp_ns"] < end)] * 1e6
     if latency.size:
         out["latency_us_whole_run"] = plant_stats.get("latency_us")
-        out["latency_us"] = _percentiles(latency)
+        out["latency_us"] = percentiles(latency)
     ticks = series["tick_s"][(series["tick_stamp_ns"] >= start) & (series["tick_stamp_ns"] < end)]
     if ticks.size > 2:
         out["jitter_us_whole_run"] = plant_stats.get("jitter_us")
-        out["jitter_us"] = _percentiles(np.abs(np.diff(ticks) - period) * 1e6)
+        out["jitter_us"] = percentiles(jitter_us(ticks, period))
     return out
 
 
