@@ -71,7 +71,7 @@ rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.
 
 (j) This machine's floors, with nothing of the loop's work in them (:mod:`fjm_control.tools.floors`):
 ``floors.sleeper.jitter_us`` (a bare 1 kHz sleeper at the plant's priority),
-``floors.ring_{separate,composed}.{latency_us,sent,returned}`` (three nodes forwarding bytes
+``floors.ring_{separate,composed}.{latency_us,sent,returned,over_period}`` (three nodes forwarding bytes
 round a ring of topics with the loop's settings), ``floors.{sleeper,ring_separate}_busy`` (the same
 beside two busy loops), run right after (c)-(e).
 

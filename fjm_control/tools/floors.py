@@ -23,7 +23,9 @@ Two measurements with nothing of the loop's work in them, run with the loop's ow
 The messages sent in the first :data:`WARM_S` s after the first return are not counted; then
 ``sent`` counts those sent over ``seconds`` s and ``returned`` those of them that came back (the
 ring's readers are one deep, as the loop's: a node that fell behind forwards the newest). The ring
-ends when a message sent after that window returns.
+ends when a message sent after that window returns. ``over_period`` counts the returns later than
+one :data:`PERIOD_S`: a loop sample whose command took as long would find the plant's next tick
+without a fresh command (a stale sample), so it is the floor under the targets' ``stale 0``.
 """
 
 from __future__ import annotations
@@ -53,6 +55,8 @@ RING_TOPIC = "/fjm_floor/ring_{}"
 """Topic of the ring's hop into node ``i``."""
 BUSY_LOOPS = 2
 """Normal-priority busy loops beside the ``*_busy`` cases: as many as the busy-loop target's."""
+PERIOD_S = 1e-3
+"""s between the sleeper's deadlines and between the ring's sends: the loop's sample period."""
 
 
 @contextlib.contextmanager
@@ -73,7 +77,7 @@ def percentiles(values_us: np.ndarray) -> dict[str, float] | None:
     return plant_percentiles(v) if v.size else None
 
 
-def sleep_ticks(seconds: float, period_s: float = 1e-3) -> np.ndarray:
+def sleep_ticks(seconds: float, period_s: float = PERIOD_S) -> np.ndarray:
     """Monotonic times (s) of a thread woken at ``start + k * period_s`` for ``seconds`` s, in
     the calling process's scheduling (a new thread inherits it)."""
     import threading
@@ -132,7 +136,7 @@ def ring_node_class():
                     raise RuntimeError(f"the ring's next node did not subscribe within {START_TIMEOUT_S:g} s")
                 return
             self._starter.cancel()
-            self._sample_clock = SampleClock(self.send, 1e-3, "fjm-floor-ring").start()
+            self._sample_clock = SampleClock(self.send, PERIOD_S, "fjm-floor-ring").start()
 
         def send(self) -> None:
             now = time.monotonic_ns()
@@ -167,6 +171,7 @@ def ring_node_class():
             lat = np.asarray(self._latencies, dtype=float) / 1e3
             res = {"nodes": self.size, "seconds": self.seconds, "sent": self._sent, "returned": int(lat.size),
                    "altered": self._mismatch, "latency_us": percentiles(lat),
+                   "over_period": int(np.count_nonzero(lat > PERIOD_S * 1e6)),
                    "started": self._counting_from is not None}
             text = json.dumps(res)
             if self.out:
@@ -287,7 +292,8 @@ def floors_table(res: dict) -> list[str]:
         else:
             what = "composed, one process" if r.get("composed") else "separate processes"
             label = f"ring of {r['nodes']} hops, {what}{busy}"
-            lines.append(f"  {label:<52} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned, "
+            over = f", {r['over_period']} over {PERIOD_S * 1e3:g} ms" if r.get("over_period") is not None else ""
+            lines.append(f"  {label:<52} {_fmt(r.get('latency_us'))}  {r['returned']}/{r['sent']} returned{over}, "
                          f"{r['publication']}")
     if any(r.get("cpu_latency") for r in res.values()):
         lines.append("  (CPUs poll: a 0 us CPU latency request in every process, fjm run --cpu-latency)")
@@ -301,7 +307,7 @@ def _main_sleeper(args: argparse.Namespace) -> int:
     refused = realtime.apply(request)
     ticks = sleep_ticks(args.seconds)
     print(json.dumps({"seconds": args.seconds, "ticks": int(ticks.size), "refused": refused,
-                      "jitter_us": percentiles(jitter_us(ticks, 1e-3))}))
+                      "jitter_us": percentiles(jitter_us(ticks, PERIOD_S))}))
     return 0
 
 

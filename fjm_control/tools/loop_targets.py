@@ -175,6 +175,16 @@ def _floor(case: str, key: str, what: str, stat: str = "p99") -> Callable[[dict]
     return floor
 
 
+def _over_period(case: str, what: str) -> Callable[[dict], str | None]:
+    """Part (j)'s ``case`` returns later than one period (the floor under ``stale 0``) as text."""
+    def floor(res: dict) -> str | None:
+        r = (res.get("floors") or {}).get(case) or {}
+        if r.get("over_period") is None:
+            return None
+        return f"{what} {r['over_period']} of {r['returned']} returns over one period"
+    return floor
+
+
 def _floors(*parts: Callable[[dict], str | None]) -> Callable[[dict], str | None]:
     def floor(res: dict) -> str | None:
         texts = [t for part in parts if (t := part(res)) is not None]
@@ -203,11 +213,13 @@ def _recorded_row(res: dict) -> tuple[str, bool | None]:
 TARGETS: tuple[Target, ...] = (
     Target("separate processes + recorder",
            "rate >= 999 Hz, p99 <= 1 ms, max below the margin, late <= 1 %, stale 0, bag complete",
-           _graph_row("separate_bag", _recorder_text, _recorder_met)),
+           _graph_row("separate_bag", _recorder_text, _recorder_met),
+           _over_period("ring_separate", "bare ring of three processes, no recorder")),
     Target("separate processes", "p99 <= 0.5 ms, jitter p99 <= 50 us, stale 0",
            _graph_row("separate", _separate_text, _separate_met),
            _floors(_floor("ring_separate", "latency_us", "bare ring of three processes"),
-                   _floor("sleeper", "jitter_us", "bare sleeper's jitter"))),
+                   _floor("sleeper", "jitter_us", "bare sleeper's jitter"),
+                   _over_period("ring_separate", "bare ring"))),
     Target("composed + recorder", "p99 <= 0.3 ms",
            _graph_row("composed_bag", _composed_text, _composed_met,
                       BEFORE + (("_sync", "synchronous publication, the default before session 16"),)),

@@ -19,6 +19,7 @@ def test_jitter_is_the_distance_of_each_interval_from_the_period_in_us():
 FLOORS = {"sleeper": {"seconds": 30.0, "ticks": 30000, "refused": [],
                       "jitter_us": {"p50": 4.0, "p99": 71.4, "max": 900.0}},
           "ring_separate": {"nodes": 3, "composed": False, "sent": 30000, "returned": 29998, "altered": 0, "publication": "synchronous",
+                            "over_period": 7,
                             "latency_us": {"p50": 450.0, "p99": 702.6, "max": 2000.0}},
           "ring_composed": {"nodes": 3, "composed": True, "sent": 30000, "returned": 30000, "altered": 0,
                             "publication": "asynchronous", "latency_us": {"p50": 280.0, "p99": 419.5, "max": 1500.0}},
@@ -34,7 +35,7 @@ FLOORS = {"sleeper": {"seconds": 30.0, "ticks": 30000, "refused": [],
 def test_the_floors_table_has_one_line_per_measurement():
     lines = floors.floors_table(FLOORS)
     assert lines[2].split()[-5:-2] == ["4", "71", "900"] and lines[2].endswith("30000 ticks")
-    assert "ring of 3 hops, separate processes " in lines[3] and "29998/30000 returned, synchronous" in lines[3]
+    assert "ring of 3 hops, separate processes " in lines[3] and "29998/30000 returned, 7 over 1 ms, synchronous" in lines[3]
     assert "ring of 3 hops, composed, one process" in lines[4] and lines[4].split()[-6:-3] == ["280", "420", "1500"]
     assert "sleeper jitter, plant priority + 2 busy" in lines[5] and lines[5].split()[-5:-2] == ["5", "90", "4200"]
     assert "ring of 3 hops, separate processes + 2 busy" in lines[6] and "29990/30000" in lines[6]
@@ -49,13 +50,16 @@ def test_the_targets_print_the_floor_under_them_when_the_run_measured_it():
     assert not any("floor here" in line for line in without)
     lines = {line[2:40].strip(): line for line in targets_table({"floors": FLOORS})}
     assert lines["separate processes"].endswith(
-        "{floor here: bare ring of three processes p99 703 us, bare sleeper's jitter p99 71 us}")
+        "{floor here: bare ring of three processes p99 703 us, bare sleeper's jitter p99 71 us, "
+        "bare ring 7 of 29998 returns over one period}")
     assert lines["composed + recorder"].endswith(
         "{floor here: bare ring of three nodes in one process, no recorder p99 420 us}")
     assert lines["separate + recorder, two busy loops"].endswith(
         "{floor here: bare ring of three processes beside them max 6100 us, "
         "bare sleeper's jitter beside them max 4200 us}")
-    assert "floor here" not in lines["separate processes + recorder"]
+    assert lines["separate processes + recorder"].endswith(
+        "{floor here: bare ring of three processes, no recorder 7 of 29998 returns over one period}")
+    assert "over 1 ms" not in floors.floors_table({"ring_composed": FLOORS["ring_composed"]})[2]
     only_sleeper = {line[2:40].strip(): line for line in targets_table({"floors": {"sleeper": FLOORS["sleeper"]}})}
     assert only_sleeper["separate processes"].endswith("{floor here: bare sleeper's jitter p99 71 us}")
 
@@ -75,7 +79,7 @@ def test_a_composed_ring_returns_what_it_sent_and_counts_only_its_window(domain)
     res = floors.measure_ring(0.3, composed=True)
     assert res["started"] and res["composed"] and res["nodes"] == len(floors.LOOP_CHAIN)
     assert res["altered"] == 0
-    assert res["returned"] <= res["sent"]
+    assert res["returned"] <= res["sent"] and 0 <= res["over_period"] <= res["returned"]
     assert res["publication"] == "asynchronous"
 
 
