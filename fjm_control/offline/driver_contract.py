@@ -542,13 +542,23 @@ def _watchdog(samples: Sequence[Sample], c: Contract) -> Verdict:
     if live and live[-1] == len(silent) - 1:
         return Verdict("watchdog", "fail", f"still {silent[-1].volts:g} V applied {window:.3f} s after the "
                        "last command", {"zero_after_s": math.inf})
-    z = silent[live[-1] + 1] if live else silent[0]
+    first = live[-1] + 1 if live else 0
+    z = silent[first]
+    seen = (silent[first - 1] if first else drive[-1]).stamp_ns
     elapsed = (z.stamp_ns - t_s) * 1e-9
     figures = {"zero_after_s": elapsed, "bound_s": bound, "command_timeout_s": c.command_timeout}
     detail = (f"0 V from {elapsed * 1e3:.1f} ms after the last answered sample and for the rest of "
               f"{window:.2f} s (bound: command_timeout {c.command_timeout * 1e3:g} ms + 2 periods + "
               f"{WATCHDOG_ALLOWANCE_S * 1e3:g} ms transport)")
-    return Verdict("watchdog", "pass" if elapsed <= bound else "fail", detail, figures)
+    if elapsed <= bound:
+        return Verdict("watchdog", "pass", detail, figures)
+    unseen = (seen - t_s) * 1e-9
+    if z.stamp_ns - seen > 2 * c.period * 1e9 and unseen < bound:
+        figures["unseen_from_s"] = unseen
+        return Verdict("watchdog", "fail", f"{detail}; the checker received no sample stamped between "
+                       f"{unseen * 1e3:.1f} ms and then, so 0 V may have come within the bound"
+                       + _late_note(True), figures, True)
+    return Verdict("watchdog", "fail", detail, figures)
 
 
 def _hub(samples: Sequence[Sample], c: Contract, reset: tuple[bool, str] | None) -> list[Verdict]:

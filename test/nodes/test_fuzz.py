@@ -280,8 +280,6 @@ def value_and_stamp_defects(out_of_range: float) -> dict:
     }
 
 
-COMMAND_KINDS = ["command layout", "non-finite values", "values out of range", "stamp invalid",
-                 "stamp in the future", "stamp going backwards"]
 COMMAND_DEFECTS = {
     "command layout": st.fixed_dictionaries({"names": st.lists(st.sampled_from(["hub", "Hub", "deflection", ""]),
                                                                max_size=3),

@@ -173,6 +173,27 @@ def test_a_slow_watchdog_fails():
     assert wd.figures["zero_after_s"] > 0.1
 
 
+def test_a_checker_that_misses_the_watchdogs_trip_fails_it_as_late_and_a_slow_watchdog_still_plainly():
+    """The checker receives nothing for 39 periods right after the watchdog phase's first silent
+    sample: the first 0 V it sees is past the bound, but the trip may have come before, so the
+    failure is late. A watchdog that is slow with the same gap fails as before, not late."""
+    _, whole = loopback()
+    k0 = next(s.stamp_ns for s in whole if s.phase == "watchdog silent") // 1_000_000
+    gap = dict(received=lambda k: not k0 < k < k0 + 40)
+
+    wd = next(v for v in loopback(**gap)[0] if v.clause == "watchdog")
+    assert wd.status == "fail" and wd.late, wd.detail
+    assert wd.figures["zero_after_s"] > wd.figures["bound_s"] > wd.figures["unseen_from_s"]
+    assert "received no sample" in wd.detail and dc.LATE_NOTE in wd.detail
+
+    class Slow(Guard):
+        def fresh(self, age):
+            return age <= 0.1
+
+    wd = next(v for v in loopback(module=SimpleNamespace(GUARD=Slow), **gap)[0] if v.clause == "watchdog")
+    assert wd.status == "fail" and not wd.late, wd.detail
+
+
 @pytest.mark.slow
 def test_a_declared_clamp_the_driver_does_not_have_fails_and_none_declared_is_not_applicable():
     c = dc.Contract(voltage_limit=4.0, hub_limit=math.radians(90), passive_s=1.0)
