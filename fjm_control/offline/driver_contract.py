@@ -555,8 +555,8 @@ def _watchdog(samples: Sequence[Sample], c: Contract) -> Verdict:
     unseen = (seen - t_s) * 1e-9
     if z.stamp_ns - seen > 2 * c.period * 1e9 and unseen < bound:
         figures["unseen_from_s"] = unseen
-        return Verdict("watchdog", "fail", f"{detail}; the checker received no sample stamped between "
-                       f"{unseen * 1e3:.1f} ms and then, so 0 V may have come within the bound"
+        return Verdict("watchdog", "fail", f"{detail}; the checker received no sample stamped from "
+                       f"{unseen * 1e3:.1f} to {elapsed * 1e3:.1f} ms, so 0 V may have come within the bound"
                        + _late_note(True), figures, True)
     return Verdict("watchdog", "fail", detail, figures)
 
