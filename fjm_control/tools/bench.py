@@ -102,7 +102,8 @@ from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 from fjm_control.tools.loop_targets import (GRAPH_SCHEME, RECORDED_S, bench_recorded, recorded_table,
                                             targets_table)
-from fjm_control.tools.floors import CASES as FLOOR_CASES, bench_floors, busy_loops, floors_table
+from fjm_control.tools.floors import CASES as FLOOR_CASES, PERIOD_S as FLOOR_PERIOD_S
+from fjm_control.tools.floors import bench_floors, busy_loops, floors_table
 from fjm_control.tools.hops import bench_hops, hops_table
 from fjm_control.tools.progress import bar
 from fjm_control.tools.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
@@ -638,31 +639,43 @@ def _parts(text: str) -> frozenset[str]:
 
 def _variant_names(text: str) -> tuple[str, ...]:
     names = tuple(n.strip() for n in text.split(",") if n.strip())
-    unknown = [n for n in names if n not in VARIANTS]
+    unknown = [n for n in names if n not in VARIANTS and n not in FLOOR_CASES]
     if len(names) < 1 or unknown or len(set(names)) != len(names):
         raise argparse.ArgumentTypeError(f"a comma-separated list of distinct configurations among "
-                                         f"{', '.join(VARIANTS)}; got {text!r}")
+                                         f"{', '.join(VARIANTS)} or floors among {', '.join(FLOOR_CASES)}; "
+                                         f"got {text!r}")
     return names
 
 
 def side_by_side(names: tuple[str, ...], rounds: int, seconds: float) -> dict[str, list[dict]]:
-    """Live configurations ``names`` interleaved: each round runs every one for ``seconds`` s."""
+    """Live configurations or floors (part (j)'s cases) ``names`` interleaved: each round runs
+    every one for ``seconds`` s."""
     out: dict[str, list[dict]] = {n: [] for n in names}
     for _ in range(rounds):
         for n in names:
-            out[n].append(_live(seconds, **VARIANTS[n]))
+            if n in FLOOR_CASES:
+                measure, busy = FLOOR_CASES[n]
+                with busy_loops(busy):
+                    out[n].append({**measure(seconds), "busy_loops": busy})
+            else:
+                out[n].append(_live(seconds, **VARIANTS[n]))
     return out
 
 
 def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]:
     """One line per configuration and round: latency and jitter p99 (us), rate, stale and late
-    samples, overshoot."""
+    samples, overshoot; then one per floor and round."""
+    floors = {n: runs for n, runs in rows.items() if n in FLOOR_CASES}
+    if len(floors) == len(rows):
+        return _floor_rounds(floors, seconds)
     lines = [f"Side by side, {GRAPH_SCHEME}, real time, {seconds:g} s per run, rounds interleaved "
              f"(latency us; jitter: |tick interval - period| us; stale and late of the samples)",
              f"  {'configuration':<28} {'round':>5} {'lat p50':>7} {'p99':>7} {'max':>7} {'jit p99':>7} "
              f"{'rate Hz':>8} "
              f"{'stale':>6} {'late':>6} {'samples':>7} {'oversh %':>8} {'bag lost':>8}"]
     for name, runs in rows.items():
+        if name in floors:
+            continue
         for k, g in enumerate(runs, 1):
             bag = (g.get("bag") or {}).get("joint_states_missing")
             over = (g.get("response") or {}).get("overshoot_pct")
@@ -673,6 +686,22 @@ def side_by_side_table(rows: dict[str, list[dict]], seconds: float) -> list[str]
                          f"{over if over is not None else float('nan'):>8.1f} {_int(bag):>8}")
             if g.get("short"):
                 lines.append(f"  {'':<28} {'':>5} {g['short']}")
+    return lines + _floor_rounds(floors, seconds)
+
+
+def _floor_rounds(floors: dict[str, list[dict]], seconds: float) -> list[str]:
+    """One line per floor case and round (none without floors)."""
+    if not floors:
+        return []
+    lines = [f"Floors in the same rounds (part (j)'s cases, {seconds:g} s each; sleeper: jitter, "
+             "ring: latency; us)",
+             f"  {'case':<28} {'round':>5} {'p50':>7} {'p99':>7} {'max':>7}  counts"]
+    for name, runs in floors.items():
+        for k, r in enumerate(runs, 1):
+            p = r.get("jitter_us") if "ticks" in r else r.get("latency_us")
+            over = f"{_int(r.get('over_period'))} over {FLOOR_PERIOD_S * 1e3:g} ms"
+            counts = f"{r['ticks']} ticks" if "ticks" in r else f"{r['returned']}/{r['sent']} returned, {over}"
+            lines.append(f"  {name:<28} {k:>5} {_pcts(p)}  {counts}")
     return lines
 
 
@@ -698,7 +727,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="= --only link (one host against across a link, and a delay sweep; root)")
     parser.add_argument("--side-by-side", type=_variant_names, default=None, metavar="CONF[,CONF]",
                         help="only these live configurations, interleaved round by round (a decision's "
-                             f"measurement): {', '.join(VARIANTS)}")
+                             f"measurement): {', '.join(VARIANTS)}; also the floors: {', '.join(FLOOR_CASES)}")
     parser.add_argument("--rounds", type=_positive_int, default=3, help="--side-by-side rounds (3)")
     parser.add_argument("--seconds", type=_run_seconds, default=20.0,
                         help="--side-by-side seconds after the step per run (20)")

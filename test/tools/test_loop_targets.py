@@ -1,6 +1,8 @@
 """fjm bench part (h) and the targets table, on stand-in run results (no ROS graph: the bench
 times, tests do not)."""
 
+import contextlib
+
 import pytest
 
 from fjm_control.offline.closed_loop import SCHEMES
@@ -140,6 +142,45 @@ def test_side_by_side_interleaves_rounds_and_refuses_bad_choices(monkeypatch, ca
     assert len(order) == 4
     assert set(bench.TEN_DEEP) == {n for n, _ in bench.LOOP_READERS}
     assert all(v == 10 for ps in bench.TEN_DEEP.values() for v in ps.values())
+
+
+def test_side_by_side_interleaves_floors_with_configurations_and_prints_them_apart(monkeypatch, capsys):
+    """A floor case named among the configurations runs in every round, in its place and with its
+    busy loops beside, and is printed in a table of its own."""
+    order = []
+
+    def live(seconds, **kw):
+        order.append("live")
+        return {"latency_us": {"p50": 1.0, "p99": 2.0, "max": 3.0}, "rate_hz": 999.0, "stale_samples": 0,
+                "late_samples": 1, "samples": 10, "response": {"overshoot_pct": 12.5}, "bag": None}
+
+    @contextlib.contextmanager
+    def busy(n):
+        order.append(f"busy {n}")
+        yield
+
+    def ring(seconds):
+        order.append("ring")
+        return {"sent": 100, "returned": 99, "over_period": 2, "latency_us": {"p50": 200.0, "p99": 400.0, "max": 900.0}}
+
+    def sleeper(seconds):
+        order.append("sleeper")
+        return {"ticks": 100, "jitter_us": None}
+
+    monkeypatch.setattr(bench, "_live", live)
+    monkeypatch.setattr(bench, "busy_loops", busy)
+    monkeypatch.setattr(bench, "FLOOR_CASES", {"ring_x": (ring, 0), "sleeper_x": (sleeper, 2)})
+    assert bench.main(["--side-by-side", "separate,ring_x,sleeper_x", "--rounds", "2", "--seconds", "1"]) == 0
+    assert order == ["live", "busy 0", "ring", "busy 2", "sleeper"] * 2
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split()[:2] for ln in lines[2:4]] == [["separate", "1"], ["separate", "2"]]
+    assert lines[4].startswith("Floors in the same rounds")
+    assert lines[6].split() == ["ring_x", "1", "200", "400", "900", "99/100", "returned,", "2", "over", "1", "ms"]
+    assert lines[8].split() == ["sleeper_x", "1", "-", "-", "-", "100", "ticks"] and len(lines) == 10
+    assert bench.side_by_side_table({"ring_x": [ring(1.0)]}, 1.0)[0].startswith("Floors in the same rounds")
+    with pytest.raises(SystemExit):
+        bench.main(["--side-by-side", "separate,ring_y"])
+    assert "or floors among ring_x, sleeper_x" in capsys.readouterr().err
 
 
 def test_a_live_run_cut_short_is_reported_not_raised(monkeypatch, tmp_path):
