@@ -1,10 +1,14 @@
 """Exit 0 once the plant has reported N samples with a voltage applied (``effort[0] != 0``),
 1 after TIMEOUT s of wall time without; run as a process on the environment's domain:
 ``python driven_probe.py N TIMEOUT``. UDP on loopback only (``fjm run --transport udp``'s
-profile), so it opens no shared-memory segment."""
+profile), so it opens no shared-memory segment. The count is printed before the middleware's
+teardown, which runs within :func:`fjm_control.ros.spin.bounded_teardown` (exit status
+:data:`~fjm_control.ros.spin.TEARDOWN_CUT` when Fast-DDS#6513's spin holds it); any other hang
+dumps the threads' stacks and exits 1, 30 s after TIMEOUT."""
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import sys
 import time
@@ -21,7 +25,9 @@ def main(n: int, timeout: float) -> int:
 
     from fjm_control.core.topics import JOINT_STATES
     from fjm_control.ros.qos import LOOP_QOS
+    from fjm_control.ros.spin import bounded_teardown
 
+    faulthandler.dump_traceback_later(timeout + 30.0, exit=True)
     rclpy.init()
     node = rclpy.create_node("driven_probe")
     seen = [0]
@@ -35,10 +41,12 @@ def main(n: int, timeout: float) -> int:
     try:
         while seen[0] < n and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
+        print(f"driven_probe: {seen[0]} samples with a voltage applied", flush=True)
     finally:
-        node.destroy_node()
-        rclpy.shutdown()
-    print(f"driven_probe: {seen[0]} samples with a voltage applied")
+        faulthandler.cancel_dump_traceback_later()
+        with bounded_teardown():
+            node.destroy_node()
+            rclpy.shutdown()
     return 0 if seen[0] >= n else 1
 
 

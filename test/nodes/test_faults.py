@@ -497,7 +497,10 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     Fast DDS keeps the port segments a process has talked to until that process exits. The hub
     latch is off: its 0 V would hide a wrong order, and a loaded machine's loop, its commands
     mostly stale, can swing the hub past any bound (an idle fresh-clone run tripped a 360 degree
-    latch beside the suite's other worker).
+    latch beside the suite's other worker). The probe prints its count before its middleware
+    teardown, which is bounded as every node's is (Fast-DDS#6513); cut short, its count still
+    decides. A fresh-clone run's probe once printed nothing and outlived its 180 s: where it hung
+    is not known, so a hang anywhere else now dumps its stacks.
     The run names shared memory (``--transport shm``), the transport that leaves segments."""
     import re
 
@@ -525,7 +528,11 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
         assert step is not None, (tmp_path / "fjm_run.log").read_text()
         probe = subprocess.run([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), "120"], env=env,
                                capture_output=True, text=True, timeout=180)
-        assert probe.returncode == 0, probe.stdout + probe.stderr
+        from fjm_control.ros.spin import TEARDOWN_CUT
+
+        seen = re.findall(r"driven_probe: ([0-9]+) samples", probe.stdout)
+        assert probe.returncode in (0, TEARDOWN_CUT) and seen and int(seen[0]) >= DRIVEN, (
+            probe.returncode, probe.stdout + probe.stderr)
         assert run.poll() is None, (tmp_path / "fjm_run.log").read_text()
         nodes = psutil.Process(run.pid).children(recursive=True)
         assert len(nodes) >= 6, nodes
