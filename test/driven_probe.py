@@ -32,15 +32,27 @@ def main(n: int, timeout: float) -> int:
     node = rclpy.create_node("driven_probe")
     seen = [0]
 
+    start = time.monotonic()
+    marks: dict[str, float] = {}
+
+    def mark(what: str) -> None:
+        if what not in marks:
+            marks[what] = time.monotonic() - start
+            print(f"driven_probe: {what} after {marks[what]:.2f} s", flush=True)
+
     def on_sample(msg: JointState) -> None:
+        mark("first sample")
         if msg.effort and msg.effort[0] != 0.0:
+            mark("first sample with a voltage applied")
             seen[0] += 1
 
     node.create_subscription(JointState, JOINT_STATES, on_sample, LOOP_QOS)
-    end = time.monotonic() + timeout
+    end = start + timeout
     try:
         while seen[0] < n and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
+            if node.count_publishers(JOINT_STATES):
+                mark("a publisher matched")
         print(f"driven_probe: {seen[0]} samples with a voltage applied", flush=True)
     finally:
         faulthandler.cancel_dump_traceback_later()

@@ -526,8 +526,11 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
             found = re.findall(r"after ([0-9.]+) s", ref_log.read_text()) if ref_log.exists() else []
             step = float(found[0]) if found else None
         assert step is not None, (tmp_path / "fjm_run.log").read_text()
-        probe = subprocess.run([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), "120"], env=env,
-                               capture_output=True, text=True, timeout=180)
+        with open(tmp_path / "probe.log", "w") as plog:
+            probe = subprocess.run([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), "120"], env=env,
+                                   stdout=plog, stderr=subprocess.STDOUT, text=True, timeout=180)
+        probe.stdout = probe.stderr = (tmp_path / "probe.log").read_text()
+        print("PROBE", probe.stdout)
         from fjm_control.ros.spin import TEARDOWN_CUT
 
         seen = re.findall(r"driven_probe: ([0-9]+) samples", probe.stdout)
