@@ -2,7 +2,9 @@
 ``j STAMP_NS EFFORT RX_NS`` (the voltage the plant held up to that sample) and
 ``c STAMP_NS VOLTS RX_NS`` (a command and the stamp of the sample it answers); RX_NS is
 ``time.time_ns()`` at receipt. Run as a process on the host (network namespace) of the plant,
-with the environment's domain and Fast DDS profile: ``python link_probe.py``."""
+with the environment's domain and Fast DDS profile: ``python link_probe.py``. Its middleware
+teardown runs within :func:`fjm_control.ros.spin.bounded_teardown`, as every node's does (exit
+status :data:`~fjm_control.ros.spin.TEARDOWN_CUT` when Fast-DDS#6513's spin holds it)."""
 
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ def main() -> int:
     from fjm_control.core.messages import BadMessage, read_command, read_stamp
     from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
     from fjm_control.ros.qos import RECORDER_QOS
+    from fjm_control.ros.spin import bounded_teardown
 
     rclpy.init()
     node = rclpy.create_node("link_probe")
@@ -44,8 +47,10 @@ def main() -> int:
             rclpy.spin_once(node, timeout_sec=0.05)
             out.flush()
     finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        out.flush()
+        with bounded_teardown():
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

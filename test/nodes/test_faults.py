@@ -23,6 +23,7 @@ import json
 import math
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -486,6 +487,10 @@ SQUARE_WAVE = ("reference:\n  ros__parameters:\n"
 """A +-20 degree step every second: the loop keeps being driven. After one step a settled loop
 applies exactly 0 V, so a loaded machine, its answers mostly stale, reported 233 driven samples
 of a single step's transient in two minutes."""
+PROBE_S = 180.0
+"""s from the probe's start to its deadline: the run's start-up and its 60 s. Beside two
+SCHED_FIFO loops that left other threads 3 % of each core, the probe subscribed 20 s after its
+start and first saw a voltage applied at 62 s (idle: 0.3 s and 4.3 s)."""
 
 
 def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
@@ -497,14 +502,16 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     Fast DDS keeps the port segments a process has talked to until that process exits. The hub
     latch is off: its 0 V would hide a wrong order, and a loaded machine's loop, its commands
     mostly stale, can swing the hub past any bound (an idle fresh-clone run tripped a 360 degree
-    latch beside the suite's other worker). The probe prints its count before its middleware
-    teardown, which is bounded as every node's is (Fast-DDS#6513); cut short, its count still
-    decides. A fresh-clone run's probe once printed nothing and outlived its 180 s: where it hung
-    is not known, so a hang anywhere else now dumps its stacks.
+    latch beside the suite's other worker). The probe starts before the run, with a deadline on
+    the machine's monotonic clock: a fresh-clone run's probe, started once the graph ran, printed
+    nothing and outlived its 180 s (a start-up the graph's SCHED_FIFO threads can starve, with
+    no real-time throttling here, would count its timeout from too late). Its count decides also
+    when its middleware teardown is cut short (bounded as every node's is, Fast-DDS#6513).
     The run names shared memory (``--transport shm``), the transport that leaves segments."""
-    import re
+    from driven_probe import HANG_S
 
     from fjm_control.io.bag import read_bag
+    from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S
 
     env = env_for(private_domain(), tmp_path)
     before = set(os.listdir("/dev/shm"))
@@ -513,30 +520,25 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     overlay = tmp_path / "overlay.yaml"
     overlay.write_text("plant_sim:\n  ros__parameters:\n    hub_limit_deg: 0.0\n    max_command_age: 0.05\n"
                        + SQUARE_WAVE)
+    probe_log = tmp_path / "probe.log"
+    deadline = time.monotonic() + PROBE_S
+    with open(probe_log, "w") as plog:
+        probe = subprocess.Popen([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), repr(deadline)], env=env,
+                                 stdout=plog, stderr=subprocess.STDOUT)
     run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", "60",
                             "--transport", "shm",
                             "--out", str(out), "--bag", str(bag), "--params-file", str(overlay)],
                            env=env, stdout=log, stderr=subprocess.STDOUT)
-    ref_log = out / "logs" / "reference.log"
     try:
-        deadline = time.monotonic() + 120
-        step = None
-        while step is None and time.monotonic() < deadline and run.poll() is None:
+        bound = deadline + HANG_S + TEARDOWN_S + 5.0
+        while probe.poll() is None and run.poll() is None and time.monotonic() < bound:
             time.sleep(0.2)
-            found = re.findall(r"after ([0-9.]+) s", ref_log.read_text()) if ref_log.exists() else []
-            step = float(found[0]) if found else None
-        assert step is not None, (tmp_path / "fjm_run.log").read_text()
-        with open(tmp_path / "probe.log", "w") as plog:
-            probe = subprocess.run([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), "120"], env=env,
-                                   stdout=plog, stderr=subprocess.STDOUT, text=True, timeout=180)
-        probe.stdout = probe.stderr = (tmp_path / "probe.log").read_text()
-        print("PROBE", probe.stdout)
-        from fjm_control.ros.spin import TEARDOWN_CUT
-
-        seen = re.findall(r"driven_probe: ([0-9]+) samples", probe.stdout)
+        assert run.poll() is None, ((tmp_path / "fjm_run.log").read_text(), probe_log.read_text())
+        assert probe.poll() is not None, f"the probe outlived its bounds: {probe_log.read_text()}"
+        seen = re.findall(r"driven_probe: ([0-9]+) samples", probe_log.read_text())
         assert probe.returncode in (0, TEARDOWN_CUT) and seen and int(seen[0]) >= DRIVEN, (
-            probe.returncode, probe.stdout + probe.stderr)
-        assert run.poll() is None, (tmp_path / "fjm_run.log").read_text()
+            probe.returncode, probe_log.read_text())
+        print(f"\n{probe_log.read_text()}", end="")
         nodes = psutil.Process(run.pid).children(recursive=True)
         assert len(nodes) >= 6, nodes
         held = shm_owned(run.pid).union(*(shm_owned(p.pid) for p in nodes))
@@ -544,9 +546,10 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
         run.send_signal(signal.SIGINT)
         run.wait(timeout=60)
     finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
+        for proc in (probe, run):
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     text = (tmp_path / "fjm_run.log").read_text()
     assert run.returncode == 130, text
     assert "interrupted; all nodes stopped" in text
