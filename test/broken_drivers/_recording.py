@@ -1,7 +1,9 @@
 """Not broken: the simulated device, logging open/write/close to ``$FJM_TRACE`` for the tests.
 
-``FJM_FAIL_AFTER=n``: the n-th read raises DeviceError; ``FJM_CRASH_AFTER=n``: it raises
-RuntimeError (a bug in the driver); ``FJM_HARDWARE=1``: the device says it is real hardware.
+``FJM_FAIL_AFTER=n``: the n-th read after the first write of a voltage other than 0 raises
+DeviceError; ``FJM_CRASH_AFTER=n``: it raises RuntimeError (a bug in the driver). Counted from
+that write, the fault follows the driving by n periods however long the start took.
+``FJM_HARDWARE=1``: the device says it is real hardware.
 """
 
 import os
@@ -18,6 +20,7 @@ class DEVICE(SimulatedDevice):
         super().__init__(config, period)
         self.trace = open(os.environ["FJM_TRACE"], "a", buffering=1)
         self.reads = 0
+        self.driven = False
         self.fail_after = int(os.environ.get("FJM_FAIL_AFTER", "0"))
         self.crash_after = int(os.environ.get("FJM_CRASH_AFTER", "0"))
 
@@ -26,15 +29,17 @@ class DEVICE(SimulatedDevice):
         super().open()
 
     def read(self):
-        self.reads += 1
-        if self.reads == self.fail_after:
+        if self.driven:
+            self.reads += 1
+        if self.reads and self.reads == self.fail_after:
             raise DeviceError("encoder cable unplugged (test)")
-        if self.reads == self.crash_after:
+        if self.reads and self.reads == self.crash_after:
             raise RuntimeError("a bug in the driver (test)")
         return super().read()
 
     def write(self, volts):
         applied = super().write(volts)
+        self.driven = self.driven or applied != 0.0
         self.trace.write(f"write {applied!r}\n")
         return applied
 

@@ -169,7 +169,7 @@ def test_a_signal_while_driving_ends_at_0_volts(sig, domain, tmp_path):
 def test_a_failure_in_the_loop_writes_0_volts_and_leaves_the_node_unconfigured(fault, words, domain,
                                                                                tmp_path):
     env = env_for(domain, tmp_path)
-    p = start_recording(env, tmp_path, **{fault: 5000})
+    p = start_recording(env, tmp_path, **{fault: 200})
     bench = Bench(domain)
     try:
         bench.volts = 4.0
