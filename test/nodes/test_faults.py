@@ -197,15 +197,17 @@ class Recorder:
         return out[::-1]
 
 
-def after_kill(stamps, kill_ns: int) -> list[int]:
-    """Stamps of samples published after the kill (system time ``kill_ns``). A sample's stamp is
+def after_kill(stamps, dead_ns: int) -> list[int]:
+    """Stamps of samples published after the killed node was gone (system time ``dead_ns``,
+    read once it was reaped: read before the signal, it let a starved test process's delay
+    between the two count as the node's, 172 answers beside two SCHED_FIFO loops). A sample's stamp is
     never later than its publication, bar the first tick's lateness (well under 5 ms): a command
     answering one cannot come from the killed node. (The probe's receipt times cannot tell: a
     starved probe receives commands sent before the kill long after it.)"""
-    return sorted(s for s in stamps if s > kill_ns + 5_000_000)
+    return sorted(s for s in stamps if s > dead_ns + 5_000_000)
 
 
-def time_to_zero(rec: Recorder, t_kill: float, kill_ns: int) -> dict[str, float]:
+def time_to_zero(rec: Recorder, t_kill: float, dead_ns: int) -> dict[str, float]:
     """Judged on the plant's stamps over the whole record (its stamps may lag the wall clock, so
     the kill is placed only after the last sample the probe had received by then): the longest
     run at 0 V after that sample lasts at least :data:`MIN_ZERO_S` (the source is dead); before
@@ -236,7 +238,7 @@ def time_to_zero(rec: Recorder, t_kill: float, kill_ns: int) -> dict[str, float]
     assert k > 0, "no voltage was applied before the kill"
     assert (js[-1][0] - js[k][0]) * 1e-9 >= MIN_ZERO_S, f"0 V only for the last samples: {trace}"
     before = {s: v for s, v in rec.cmds["vcmd"].items() if s < js[k][0]}
-    late = after_kill(before, kill_ns)
+    late = after_kill(before, dead_ns)
     assert late == [], f"{len(late)} commands answered samples published after their source was killed"
     v_last = js[k - 1][1]
     sources = [s for s, v in before.items() if v[0] == v_last]
@@ -308,18 +310,18 @@ def share_nonzero_stamped(rec: Recorder, after_ns: int, before: float) -> float:
     return sum(1 for e in window if e != 0.0) / max(1, len(window))
 
 
-def victim_gone(rec: Recorder, victim: str, t_kill: float, kill_ns: int) -> bool:
+def victim_gone(rec: Recorder, victim: str, t_kill: float, dead_ns: int) -> bool:
     """The graph has run long enough without ``victim`` to judge it, in the plant's own stamps:
     :data:`GONE_NS` of samples after the kill, and what the victim's absence must show, seen at
     least once (the other nodes kept control; the mixer dropped the non-collocated term). For the
     plant: its stream has ended at the probe (no sample for :data:`DRAINED_S`)."""
     if victim == "plant_sim":
         return bool(rec.js) and time.monotonic() - rec.js[-1][2] > DRAINED_S and time.monotonic() - t_kill > 0.5
-    if not rec.js or rec.js[-1][0] < kill_ns + GONE_NS:
+    if not rec.js or rec.js[-1][0] < dead_ns + GONE_NS:
         return False
     if victim in ("pd_flc", "mixer"):
         return True
-    if share_nonzero_stamped(rec, kill_ns + SETTLE_NS, math.inf) == 0.0:
+    if share_nonzero_stamped(rec, dead_ns + SETTLE_NS, math.inf) == 0.0:
         return False
     if victim == "nc_flc":
         n_last = max(rec.received("nc", t_kill - 5.0))
@@ -381,13 +383,13 @@ def test_kill_each_node_then_the_plant(tmp_path):
             t = time.monotonic()
             assert spin(probe, lambda: flowing(t), 60.0), (f"no steady control before killing {victim}",
                                                            graph.dead())
-            t_kill, kill_ns = time.monotonic(), time.time_ns()
+            t_kill = time.monotonic()
             graph.kill(victim)
             dead_ns = time.time_ns()
-            assert spin(probe, lambda: victim_gone(rec, victim, t_kill, kill_ns), 60.0), (
+            assert spin(probe, lambda: victim_gone(rec, victim, t_kill, dead_ns), 60.0), (
                 f"the graph did not settle without {victim}", graph.dead())
             t_restart, restart_ns = time.monotonic(), time.time_ns()
-            events += [(f"kill {victim}", kill_ns), (f"restart {victim}", restart_ns)]
+            events += [(f"kill {victim}", dead_ns), (f"restart {victim}", restart_ns)]
             others_ok[victim] = {n: c for n, c in graph.dead().items() if n != victim}
             assert others_ok[victim] == {}, f"killing {victim} took down {others_ok[victim]}"
             if victim == "plant_sim":
@@ -407,9 +409,9 @@ def test_kill_each_node_then_the_plant(tmp_path):
                 victim != "reference" or any(rx > t_restart for rx, _ in rec.schedules)), 60.0), (
                 f"control did not resume after restarting {victim}", graph.dead())
             t_end = time.monotonic()
-            f: dict = {"kept_control": round(share_nonzero_stamped(rec, kill_ns + SETTLE_NS, t_restart), 3)}
+            f: dict = {"kept_control": round(share_nonzero_stamped(rec, dead_ns + SETTLE_NS, t_restart), 3)}
             if victim in ("pd_flc", "mixer"):
-                f |= time_to_zero(rec, t_kill, kill_ns)
+                f |= time_to_zero(rec, t_kill, dead_ns)
                 # Ticks are on the grid or late, at most one per grid point: at most
                 # timeout / period + 1 ticks find the command younger than command_timeout, + 1
                 # for a late tick just after the receipt. Counted in samples, not in stamp time:
@@ -425,7 +427,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
                 assert f["kept_control"] > 0.0, (f"control lost when {victim} died: {f}",
                                                  zero_runs(rec, t_kill, t_restart))
                 if victim == "zvdd_shaper":
-                    assert after_kill(rec.received("shaped", 0.0, t_restart), kill_ns) == []
+                    assert after_kill(rec.received("shaped", 0.0, t_restart), dead_ns) == []
             else:
                 new = [s for s, _, rx in rec.js if rx > t_restart]
                 assert min(new) > last_old
