@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 
+from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S
 from fjm_control.tools.run import UDP_PROFILE, config_file
 from fjm_control.tools.stacks import save_native_stacks
 
@@ -29,6 +30,15 @@ leaves a port that failed the check in /dev/shm. Both fit what two loaded cores 
 500 Hz plant stopped for 3.2 s at its start, and port segments left after a clean exit. The tests
 of shared memory itself name it (``--transport shm``)."""
 BIN = pathlib.Path(sys.executable).parent
+STOP_S = TEARDOWN_S + 20.0
+"""s a test waits for a node to stop on a signal: its middleware teardown's own bound and its
+stop on a loaded machine (the suite's other worker runs SCHED_FIFO graphs, which can leave this
+one's normal-priority processes a few per cent of each core)."""
+CLEAN_EXITS = (0, TEARDOWN_CUT)
+"""A node's exit status after a stop signal when its work stopped as it should: 0, or its
+middleware teardown cut at its bound (``fjm run`` judges its nodes so, ``crashed_nodes``). A
+loaded suite run's plant was cut in ``Publisher.destroy`` after it had stopped and written its
+statistics."""
 BROKEN = pathlib.Path(__file__).parent / "broken_drivers"
 """Drivers with one fault each (``FAILS``: the clauses ``fjm check-driver`` must fail), importable."""
 sys.path.insert(0, str(BROKEN))
@@ -114,7 +124,7 @@ def processes(env: dict[str, str], tmp: pathlib.Path, *nodes: tuple[str, list[st
         for p in procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + STOP_S
         for exe, p in procs.items():
             try:
                 p.wait(timeout=max(0.1, deadline - time.monotonic()))
@@ -124,7 +134,7 @@ def processes(env: dict[str, str], tmp: pathlib.Path, *nodes: tuple[str, list[st
                 raise AssertionError(f"{exe} did not stop on SIGINT; log:\n{(tmp / f'{exe}.log').read_text()}")
 
 
-def stop_processes(procs: dict[str, subprocess.Popen], grace: float = 15.0) -> dict[str, int | None]:
+def stop_processes(procs: dict[str, subprocess.Popen], grace: float = STOP_S) -> dict[str, int | None]:
     """SIGINT each live process in turn and wait ``grace`` s for it before the next (as ``fjm
     run`` does, see :func:`fjm_control.tools.run.stop_all`); exit codes (None: had to be killed,
     by SIGABRT first, so that ``PYTHONFAULTHANDLER`` writes its stacks to its log)."""

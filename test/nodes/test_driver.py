@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import pytest
-from rosgraph import BIN, Probe, env_for, new_domain
+from rosgraph import BIN, CLEAN_EXITS, STOP_S, Probe, env_for, new_domain
 
 RECORDING = pathlib.Path(__file__).parents[1] / "broken_drivers" / "_recording.py"
 
@@ -92,7 +92,7 @@ class Bench:
         self.probe.close()
 
 
-def stop(proc, sig=signal.SIGINT, timeout=10.0):
+def stop(proc, sig=signal.SIGINT, timeout=STOP_S):
     if proc.poll() is None:
         proc.send_signal(sig)
     try:
@@ -142,7 +142,7 @@ def test_lifecycle_transitions_gate_the_loop_and_every_way_down_writes_0_volts(d
     finally:
         bench.close()
         code = stop(p)
-    assert code == 0, log_of(tmp_path)
+    assert code in CLEAN_EXITS, log_of(tmp_path)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -158,7 +158,7 @@ def test_a_signal_while_driving_ends_at_0_volts(sig, domain, tmp_path):
     finally:
         bench.close()
         code = stop(p, sig)
-    assert code == 0, log_of(tmp_path)
+    assert code in CLEAN_EXITS, log_of(tmp_path)
     assert trace(tmp_path)[-2:] == ["write 0.0", "close"], trace(tmp_path)[-5:]
     assert "command latency" in log_of(tmp_path)
     assert "'latency_warnings': 0" not in log_of(tmp_path) and "'latency_warnings': " in log_of(tmp_path)
@@ -180,7 +180,7 @@ def test_a_failure_in_the_loop_writes_0_volts_and_leaves_the_node_unconfigured(f
     finally:
         bench.close()
         code = stop(p)
-    assert code == 0
+    assert code in CLEAN_EXITS, log_of(tmp_path)
     t = trace(tmp_path)
     assert "write 4.0" in t and t[-2:] == ["write 0.0", "close"], t[-5:]
     assert words in log_of(tmp_path)

@@ -32,7 +32,7 @@ import time
 import psutil
 import pytest
 from fjm_control.tools.shm import shm_in_use
-from rosgraph import BIN, Probe, env_for, new_domain, stop_processes, udp_env
+from rosgraph import BIN, CLEAN_EXITS, STOP_S, Probe, env_for, new_domain, stop_processes, udp_env
 
 
 
@@ -446,7 +446,7 @@ def test_kill_each_node_then_the_plant(tmp_path):
         probe.close()
         codes = graph.stop()
         cleaned = fastdds_shm_clean(env)
-    assert codes == {n: 0 for n in codes}, codes
+    assert all(c in CLEAN_EXITS for c in codes.values()), codes
     assert cleaned.returncode == 0 and "psutil" not in cleaned.stdout + cleaned.stderr, cleaned
     stats = json.loads((tmp_path / "plant_stats.json").read_text())
     for victim in ("pd_flc", "mixer"):
@@ -483,14 +483,18 @@ DRIVEN = 100
 plant, so its last 0 V shows the stop order. The plant accepts answers up to 50 ms old here:
 beside two busy loops the default bound (the delay margin) dropped most, and 60 s of the square
 wave gave 260 driven samples."""
+RUN_S = 600
+"""s ``fjm run --duration`` of the SIGINT test: far past the probe's deadline, so that the SIGINT
+always finds the run running (a suite run beside two SCHED_FIFO loops had a 60 s run's nodes end
+after the probe had counted and before the signal)."""
 SQUARE_WAVE = ("reference:\n  ros__parameters:\n"
-               f"    step_times: [{', '.join(f'{float(t)!r}' for t in range(120))}]\n"
-               f"    steps_deg: [{', '.join('20.0' if t % 2 == 0 else '-20.0' for t in range(120))}]\n")
+               f"    step_times: [{', '.join(f'{float(t)!r}' for t in range(RUN_S))}]\n"
+               f"    steps_deg: [{', '.join('20.0' if t % 2 == 0 else '-20.0' for t in range(RUN_S))}]\n")
 """A +-20 degree step every second: the loop keeps being driven. After one step a settled loop
 applies exactly 0 V, so a loaded machine, its answers mostly stale, reported 233 driven samples
 of a single step's transient in two minutes."""
 PROBE_S = 180.0
-"""s from the probe's start to its deadline: the run's start-up and its 60 s. Beside two
+"""s from the probe's start to its deadline: the run's start-up and driving. Beside two
 SCHED_FIFO loops that left other threads 3 % of each core, the probe subscribed 20 s after its
 start and first saw a voltage applied at 62 s (idle: 0.3 s and 4.3 s)."""
 
@@ -527,7 +531,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     with open(probe_log, "w") as plog:
         probe = subprocess.Popen([sys.executable, str(DRIVEN_PROBE), str(DRIVEN), repr(deadline)], env=env,
                                  stdout=plog, stderr=subprocess.STDOUT)
-    run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", "60",
+    run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc_flc", "--duration", str(RUN_S),
                             "--transport", "shm",
                             "--out", str(out), "--bag", str(bag), "--params-file", str(overlay)],
                            env=env, stdout=log, stderr=subprocess.STDOUT)
@@ -546,7 +550,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
         held = shm_owned(run.pid).union(*(shm_owned(p.pid) for p in nodes))
         assert held, "found no shared-memory segments to watch"
         run.send_signal(signal.SIGINT)
-        run.wait(timeout=60)
+        run.wait(timeout=len(nodes) * STOP_S)
     finally:
         for proc in (probe, run):
             if proc.poll() is None:

@@ -17,7 +17,7 @@ from fjm_control.tools.report import analyse
 from fjm_control.tools.reproduce import run_all
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, VOLTAGE_CMD
 
-from rosgraph import BIN, Probe, env_for, new_domain
+from rosgraph import BIN, CLEAN_EXITS, STOP_S, Probe, env_for, new_domain
 
 METRIC_KEYS = ("rise_time_s", "settling_time_s", "overshoot_pct", "max_abs_deflection_deg")
 
@@ -38,7 +38,7 @@ def mcap_messages(bag) -> dict[str, list]:
 def _stop(proc: subprocess.Popen, log) -> None:
     proc.send_signal(signal.SIGINT)
     try:
-        assert proc.wait(timeout=20) == 0, log.read_text()
+        assert proc.wait(timeout=STOP_S) in CLEAN_EXITS, log.read_text()
     except subprocess.TimeoutExpired:
         proc.kill()
         raise AssertionError("recorder did not stop on SIGINT:\n" + log.read_text())

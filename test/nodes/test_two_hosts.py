@@ -17,10 +17,9 @@ import time
 import pytest
 
 from fjm_control.core.graph import sample_readers
-from fjm_control.ros.spin import TEARDOWN_CUT
 from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
 
-from rosgraph import BIN, env_for, new_domain
+from rosgraph import BIN, CLEAN_EXITS, STOP_S, env_for, new_domain
 
 WHY_NOT = unavailable()
 pytestmark = pytest.mark.skipif(WHY_NOT is not None, reason=f"two hosts: {WHY_NOT}")
@@ -137,16 +136,15 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
                 if p is not None and p.poll() is None:
                     p.send_signal(signal.SIGINT)
                     try:
-                        p.wait(timeout=30)
+                        p.wait(timeout=STOP_S)
                     except subprocess.TimeoutExpired:
                         p.kill()
                         p.wait()
             for f in logs.values():
                 f.close()
         codes = {n: p.returncode for n, p in procs.items()}
-    probe_code = codes.pop("probe")
-    assert probe_code in (0, TEARDOWN_CUT) and codes == {"plant_sim": 0, "fjm_run": 130}, (
-        probe_code, codes, (tmp_path / "fjm_run.log").read_text()[-2000:])
+    assert codes["fjm_run"] == 130 and codes["plant_sim"] in CLEAN_EXITS and codes["probe"] in CLEAN_EXITS, (
+        codes, (tmp_path / "fjm_run.log").read_text()[-2000:])
 
     samples, commands = list(lines.samples), list(lines.commands)
     during = [(s, e) for s, e, rx in samples if s > cut_ns + ZERO_AFTER_NS and rx < restore_ns]

@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 import pytest
-from rosgraph import BIN, BROKEN, BROKEN_DRIVERS, Probe, env_for
+from rosgraph import BIN, BROKEN, BROKEN_DRIVERS, CLEAN_EXITS, STOP_S, Probe, env_for
 
 from fjm_control.offline.driver_contract import HUB_CLAUSES
 from fjm_control.tools import check_driver as cd
@@ -77,7 +77,7 @@ def stop(proc, tmp_path, name):
     if proc.poll() is None:
         proc.send_signal(2)
     try:
-        code = proc.wait(timeout=10)
+        code = proc.wait(timeout=STOP_S)
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
@@ -123,7 +123,7 @@ def test_the_driver_template_conforms(domain, tmp_path):
     fails, timing = judged(report)
     assert fails == set() and code == (1 if timing else 0), report["text"] + log
     assert report["driver"] == "/fjm_driver"
-    assert exit_code == 0 and "stopping at 0 V" in log
+    assert exit_code in CLEAN_EXITS and "stopping at 0 V" in log
 
 
 @pytest.mark.parametrize("name", BROKEN_DRIVERS)
