@@ -495,8 +495,9 @@ applies exactly 0 V, so a loaded machine, its answers mostly stale, reported 233
 of a single step's transient in two minutes."""
 PROBE_S = 180.0
 """s from the probe's start to its deadline: the run's start-up and driving. Beside two
-SCHED_FIFO loops that left other threads 3 % of each core, the probe subscribed 20 s after its
-start and first saw a voltage applied at 62 s (idle: 0.3 s and 4.3 s)."""
+SCHED_FIFO loops below the run's priorities, each busy 9.7 ms of every 10 ms on its own core,
+the probe subscribed 20 s after its start and first saw a voltage applied at 62 s (idle: 0.3 s
+and 4.3 s)."""
 
 
 def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
