@@ -510,10 +510,11 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     latch is off: its 0 V would hide a wrong order, and a loaded machine's loop, its commands
     mostly stale, can swing the hub past any bound (an idle fresh-clone run tripped a 360 degree
     latch beside the suite's other worker). The probe starts before the run, with a deadline on
-    the machine's monotonic clock: a fresh-clone run's probe, started once the graph ran, printed
-    nothing and outlived its 180 s (a start-up the graph's SCHED_FIFO threads can starve, with
-    no real-time throttling here, would count its timeout from too late). Its count decides also
-    when its middleware teardown is cut short (bounded as every node's is, Fast-DDS#6513).
+    the machine's monotonic clock: started once the graph ran, a fresh-clone run's probe printed
+    nothing and outlived its 180 s, its start-up starved by SCHED_FIFO threads (this kernel has
+    no classic real-time throttling) and its timeout counted from the end of it. Its count
+    decides also when its middleware teardown is cut short (bounded as every node's is,
+    Fast-DDS#6513).
     The run names shared memory (``--transport shm``), the transport that leaves segments."""
     from driven_probe import HANG_S
 
