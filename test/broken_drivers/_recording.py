@@ -31,9 +31,9 @@ class DEVICE(SimulatedDevice):
     def read(self):
         if self.driven:
             self.reads += 1
-        if self.reads and self.reads == self.fail_after:
+        if self.fail_after and self.reads == self.fail_after:
             raise DeviceError("encoder cable unplugged (test)")
-        if self.reads and self.reads == self.crash_after:
+        if self.crash_after and self.reads == self.crash_after:
             raise RuntimeError("a bug in the driver (test)")
         return super().read()
 

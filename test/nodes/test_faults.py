@@ -519,7 +519,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
     from driven_probe import HANG_S
 
     from fjm_control.io.bag import read_bag
-    from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S
+    from fjm_control.ros.spin import TEARDOWN_S
 
     env = env_for(private_domain(), tmp_path)
     before = set(os.listdir("/dev/shm"))
@@ -544,7 +544,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
         assert run.poll() is None, ((tmp_path / "fjm_run.log").read_text(), probe_log.read_text())
         assert probe.poll() is not None, f"the probe outlived its bounds: {probe_log.read_text()}"
         seen = re.findall(r"driven_probe: ([0-9]+) samples", probe_log.read_text())
-        assert probe.returncode in (0, TEARDOWN_CUT) and seen and int(seen[0]) >= DRIVEN, (
+        assert probe.returncode in CLEAN_EXITS and seen and int(seen[0]) >= DRIVEN, (
             probe.returncode, probe_log.read_text())
         print(f"\n{probe_log.read_text()}", end="")
         nodes = psutil.Process(run.pid).children(recursive=True)
