@@ -198,6 +198,11 @@ class DriverCore:
         stamped ``stamp_ns`` (ns)."""
         self._newest = (volts, now, stamp_ns)
 
+    def commands_quiet(self, now: float) -> bool:
+        """At ``now`` (s), no command is fresh: the watchdog applies 0 V."""
+        cmd = self._newest
+        return cmd is None or not self.guard.fresh(now - cmd[1])
+
     @property
     def newest(self) -> Command | None:
         """The newest command, None since start or :meth:`idle`."""

@@ -85,6 +85,17 @@ def pytest_sessionfinish(session):
         clean_shm(before)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _fjm_logs(tmp_path_factory):
+    """The tools' run directories (``fjm_control/tools/logdirs.py``) of this process's tests go
+    under pytest's temporary directory, not into the user's ROS log directory."""
+    import os
+
+    from fjm_control.tools.logdirs import ROOT_ENV
+
+    os.environ[ROOT_ENV] = str(tmp_path_factory.mktemp("fjm_logs"))
+
+
 @pytest.fixture
 def domain(monkeypatch, tmp_path):
     """A private DDS domain for this test, set in the environment the test's processes inherit."""

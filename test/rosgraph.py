@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-import atexit
 import contextlib
 import itertools
 import os
 import pathlib
 import signal
+import socket
 import subprocess
 import sys
 import time
 
+from fjm_control.ros import lifeline
 from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S
+from fjm_control.tools.logdirs import ROOT_ENV
 from fjm_control.tools.run import UDP_PROFILE, config_file
 from fjm_control.tools.stacks import save_native_stacks
 
@@ -44,61 +46,39 @@ BROKEN = pathlib.Path(__file__).parent / "broken_drivers"
 sys.path.insert(0, str(BROKEN))
 BROKEN_DRIVERS = sorted(p.stem for p in BROKEN.glob("*.py") if not p.stem.startswith("_"))
 _DOMAINS = itertools.count(os.getpid() % 82)
-_CLAIMS = pathlib.Path(os.environ.get("TMPDIR", "/tmp")) / "fjm_test_domains"
-_CLAIMED: list[pathlib.Path] = []
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+_CLAIMED: dict[int, socket.socket] = {}
 
 
 def new_domain() -> int:
     """A DDS domain id (120-201, clear of the defaults) that no other test of this run and no
-    concurrent test process uses: each id is claimed with a lock file naming this process,
-    released at exit, and taken over only when its owner is gone. A process cycles through its
-    own claims, so tests that run one after another reuse ids as before."""
-    _CLAIMS.mkdir(exist_ok=True)
+    concurrent test process uses: each id is claimed by binding an abstract Unix socket named
+    after it, which the kernel releases when this process ends, however it ends, and which
+    leaves no file behind. A process cycles through its own claims, so tests that run one after
+    another reuse ids as before."""
     for _ in range(82 * 2):
         domain = 120 + next(_DOMAINS) % 82
-        claim = _CLAIMS / str(domain)
+        if domain in _CLAIMED:
+            return domain
+        claim = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         try:
-            fd = os.open(claim, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                owner = int(claim.read_text() or "0")
-            except (OSError, ValueError):
-                continue
-            if owner == os.getpid():
-                return domain
-            if _alive(owner):
-                continue
-            claim.unlink(missing_ok=True)
+            claim.bind(f"\0fjm_test_domain_{domain}")
+        except OSError:
+            claim.close()
             continue
-        os.write(fd, str(os.getpid()).encode())
-        os.close(fd)
-        _CLAIMED.append(claim)
+        _CLAIMED[domain] = claim
         return domain
-    raise RuntimeError(f"no free DDS domain in 120-201 (claims in {_CLAIMS})")
-
-
-@atexit.register
-def _release() -> None:
-    for claim in _CLAIMED:
-        claim.unlink(missing_ok=True)
+    raise RuntimeError("no free DDS domain in 120-201 (each is held by another test process)")
 
 
 def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:
     """The environment of a test's processes: its own domain, and its ROS logs and temporary
-    files (``fjm run``'s logs without ``--out``) under ``tmp``, not in /tmp."""
-    env = dict(os.environ)
+    files (``fjm run``'s logs without ``--out``) under ``tmp``, not in /tmp; the node processes
+    started with it are tied to this process (:mod:`fjm_control.ros.lifeline`): they stop when
+    it ends, however it ends."""
+    env = lifeline.child_env()
     env.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE=TEST_DISCOVERY,
                ROS_LOG_DIR=str(tmp / "roslog"), TMPDIR=str(tmp), PYTHONUNBUFFERED="1", PYTHONFAULTHANDLER="1")
+    env[ROOT_ENV] = str(tmp / "fjm_logs")
     return env
 
 

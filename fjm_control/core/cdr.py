@@ -70,6 +70,15 @@ class JointStateData(NamedTuple):
     effort: tuple[float, ...]
 
 
+def cdr_header_stamp_ns(data: bytes) -> int | None:
+    """The ``header.stamp`` (ns) of a serialised message that starts with a std_msgs/Header
+    (JointState), read from its CDR bytes; None if they are too short."""
+    if len(data) < 12:
+        return None
+    sec, nanosec = _STAMP["<" if data[1] & 1 else ">"].unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 def _doubles(order: str, n: int) -> struct.Struct:
     s = _DOUBLES.get((order, n))
     if s is None:

@@ -16,18 +16,21 @@ class Executable:
     ``module`` holds its ``main()``; ``node_class`` names the Node subclass that
     ``composed`` can build in its own process (None: not composable);
     ``reads_samples``: it answers every plant sample; ``rt_priority``: its
-    SCHED_FIFO priority with ``fjm run --realtime``.
+    SCHED_FIFO priority with ``fjm run --realtime``; ``stops_last``: it owns the sample clock and
+    the motor (the plant or a driver), so it stops after its command sources, leaving the
+    watchdog's 0 V applied (also when its launcher dies, :mod:`fjm_control.ros.lifeline`).
     """
 
     module: str
     node_class: str | None = None
     reads_samples: bool = False
     rt_priority: int = 50
+    stops_last: bool = False
 
 
 EXECUTABLES: dict[str, Executable] = {
-    "plant_sim": Executable("fjm_plant_sim.nodes.plant_sim", "PlantSimNode", rt_priority=60),
-    "fjm_driver": Executable("fjm_plant_sim.nodes.driver", rt_priority=60),
+    "plant_sim": Executable("fjm_plant_sim.nodes.plant_sim", "PlantSimNode", rt_priority=60, stops_last=True),
+    "fjm_driver": Executable("fjm_plant_sim.nodes.driver", rt_priority=60, stops_last=True),
     "reference": Executable("fjm_control.nodes.reference", "ReferenceNode"),
     "zvdd_shaper": Executable("fjm_control.nodes.zvdd_shaper", "ShaperNode", reads_samples=True),
     "pd_flc": Executable("fjm_control.nodes.pd_flc", "PDFLCNode", reads_samples=True),

@@ -41,13 +41,20 @@ closest the library offers is 8, which humble's reader also accepts)."""
 CONTROL_DURATION_KEY = "fjm.control_duration_s"
 """``custom_data`` key of a bag recorded by ``fjm run``: seconds of control after the first step
 (:func:`fjm_control.offline.steps.control_end`)."""
+RECORDING_RECORD = "fjm.recording"
+"""Name of the metadata written into the storage file itself when recording starts, so that a bag
+whose recorder died keeps it (:mod:`fjm_control.io.reindex`): ``bag_version``, ``distro``, and
+every ``custom_data`` entry as ``custom.<key>``. In MCAP a Metadata record outside the chunks,
+written again whole at each change (a reader takes the last); in sqlite3 the table
+:data:`SQLITE_TABLE`."""
+SQLITE_TABLE = "fjm_metadata"
 
 
 class BagError(ValueError):
     """A bag that cannot be written or read as asked; the message says why."""
 
 
-def _typestore(distro: str):
+def typestore_of(distro: str):
     from rosbags.typesys import Stores, get_typestore
 
     if distro not in DISTROS:
@@ -88,9 +95,17 @@ LATCHED_QOS_SPEC = QosSpec(history=1, depth=1, reliability=1, durability=1)
 
 class BagWriter:
     """Writes one rosbag2 bag; ``write_*`` take plain values, ``flush`` makes what was written
-    so far durable, ``close`` writes ``metadata.yaml``. An existing path is refused."""
+    so far durable, ``close`` writes ``metadata.yaml``. An existing path is refused.
 
-    def __init__(self, path: str | pathlib.Path, storage: str = "mcap", distro: str = "kilted") -> None:
+    ``chunk_s`` bounds what a crash can lose: before a message whose log time is ``chunk_s`` (s)
+    or more after the first one not yet flushed, everything before it is flushed (an MCAP chunk
+    closed, an sqlite3 transaction committed). So the messages not yet on disk at any moment
+    span less than ``chunk_s`` of log time; a crash loses those and, at worst, a chunk being
+    written (docs/interfaces.md, Recording). None: only :meth:`flush` and rosbags' own 1 MiB
+    chunk limit flush."""
+
+    def __init__(self, path: str | pathlib.Path, storage: str = "mcap", distro: str = "kilted",
+                 chunk_s: float | None = None) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         if storage not in STORAGES:
@@ -99,7 +114,7 @@ class BagWriter:
         if self.path.exists():
             raise BagError(f"{self.path} exists already; a bag is never overwritten")
         self.storage = storage
-        self.typestore = _typestore(distro)
+        self.typestore = typestore_of(distro)
         t = self.typestore.types
         self._JointState = t[JOINT_STATE_TYPE]
         self._Header = t["std_msgs/msg/Header"]
@@ -108,15 +123,47 @@ class BagWriter:
         self._Layout = t["std_msgs/msg/MultiArrayLayout"]
         self._Dim = t["std_msgs/msg/MultiArrayDimension"]
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        if chunk_s is not None and not (0.0 < chunk_s < math.inf):
+            raise BagError(f"chunk_s must be > 0 s, got {chunk_s!r}")
+        self._chunk_ns = int(chunk_s * 1e9) if chunk_s is not None else None
+        self._unflushed_from: int | None = None
         self._writer = Writer(self.path, version=BAG_VERSION[distro], storage_plugin=plugin)
         self._writer.open()
         self._conns: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         self.closed = False
+        self._recording = {"bag_version": str(BAG_VERSION[distro]), "distro": distro}
+        self._write_recording()
 
     def set_custom(self, key: str, value: str) -> None:
-        """A ``custom_data`` entry of ``metadata.yaml`` (e.g. :data:`CONTROL_DURATION_KEY`)."""
+        """A ``custom_data`` entry of ``metadata.yaml`` (e.g. :data:`CONTROL_DURATION_KEY`), also
+        written into the storage file at once (:data:`RECORDING_RECORD`)."""
         self._writer.set_custom_data(key, value)
+        self._recording[f"custom.{key}"] = str(value)
+        self._write_recording()
+
+    def _write_recording(self) -> None:
+        """:data:`RECORDING_RECORD` into the storage file, on disk when this returns."""
+        st = self._writer.storage
+        if self.storage == "mcap":
+            from fjm_control.io.mcap_stream import metadata_record
+
+            st.bio.write(metadata_record(RECORDING_RECORD, self._recording))
+            st.bio.flush()
+        else:
+            st.conn.execute(f"CREATE TABLE IF NOT EXISTS {SQLITE_TABLE}("
+                            "name TEXT NOT NULL, key TEXT NOT NULL, value TEXT NOT NULL, PRIMARY KEY(name, key))")
+            st.conn.executemany(f"INSERT OR REPLACE INTO {SQLITE_TABLE}(name, key, value) VALUES(?, ?, ?)",
+                                [(RECORDING_RECORD, k, v) for k, v in self._recording.items()])
+            st.conn.commit()
+
+    def _before_write(self, log_ns: int) -> None:
+        """Flush first when this message would stretch the unflushed span to ``chunk_s``."""
+        if self._chunk_ns is not None:
+            if self._unflushed_from is not None and log_ns - self._unflushed_from >= self._chunk_ns:
+                self.flush()
+            if self._unflushed_from is None:
+                self._unflushed_from = log_ns
 
     def add_topic(self, topic: str, msgtype: str, qos: Sequence[QosSpec] = ()) -> None:
         """Declare ``topic``; ``qos`` are the publishers' offered profiles (for metadata.yaml)."""
@@ -134,7 +181,9 @@ class BagWriter:
         conn = self._conns.get(topic)
         if conn is None:
             raise BagError(f"topic {topic!r} was not added to the bag")
-        self._writer.write(conn, int(log_ns), self.typestore.serialize_cdr(msg, conn.msgtype))
+        data = self.typestore.serialize_cdr(msg, conn.msgtype)
+        self._before_write(int(log_ns))
+        self._writer.write(conn, int(log_ns), data)
         self.counts[topic] += 1
 
     def write_cdr(self, topic: str, log_ns: int, data: bytes) -> None:
@@ -148,7 +197,9 @@ class BagWriter:
             msg = self.typestore.deserialize_cdr(data, conn.msgtype)
         except Exception as exc:
             raise BagError(f"undecodable {conn.msgtype} on {topic}: {exc}") from None
-        self._writer.write(conn, int(log_ns), self.typestore.serialize_cdr(msg, conn.msgtype))
+        data = self.typestore.serialize_cdr(msg, conn.msgtype)
+        self._before_write(int(log_ns))
+        self._writer.write(conn, int(log_ns), data)
         self.counts[topic] += 1
 
     def joint_state(self, stamp_ns: int, names: Sequence[str], position: Sequence[float],
@@ -173,6 +224,7 @@ class BagWriter:
         st = self._writer.storage
         if self.closed or st is None:
             return
+        self._unflushed_from = None
         if self.storage == "mcap":
             if st.chunk.bio.tell():
                 st.close_chunk()
@@ -287,7 +339,7 @@ def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
         path = path.parent
     if not (path / "metadata.yaml").exists():
         raise BagError(f"{path} has no metadata.yaml: not a closed rosbag2 bag (a recorder killed "
-                       "before closing leaves none; `ros2 bag reindex` can rebuild it)")
+                       f"before closing leaves none); `fjm reindex {path}` rebuilds it from what was written")
     joints: dict[int, tuple[float, ...]] = {}
     shaped: dict[int, float] = {}
     cmds: dict[str, dict[int, float]] = {}
@@ -296,7 +348,7 @@ def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
     unusable: dict[str, int] = {}
     duplicates = 0
     try:
-        reader = AnyReader([path], default_typestore=_typestore(distro))
+        reader = AnyReader([path], default_typestore=typestore_of(distro))
         if not reader.is2:
             from rosbags.rosbag2 import Reader as Rosbag2Reader
 

@@ -6,9 +6,12 @@ leaves uninitialised is written as zeros; no rclpy message object is built); the
 time is the receive time on this node's clock, as ``ros2 bag record`` does, and
 readers take time from the header stamps. A topic enters the bag with its
 first message, with the QoS its publishers offer. The bag is flushed every
-``flush_period`` s and closed (``metadata.yaml`` written) on SIGINT/SIGTERM, once no
-message has come for :data:`DRAIN_QUIET_S` or a joint state stamped after the signal has
-(a recorder behind the stream first takes in what its reader still holds).
+``flush_period`` s, and before a message received ``flush_period`` or more after the oldest one
+not yet on disk, so a crash of the recorder loses less than ``flush_period`` of messages (and at
+worst a chunk being written); ``fjm reindex`` makes such a bag readable. It is closed
+(``metadata.yaml`` written) on SIGINT/SIGTERM/SIGHUP, or when the launcher that tied it to itself
+ends, once no message has come for :data:`DRAIN_QUIET_S` or a joint state stamped after the
+signal has (a recorder behind the stream first takes in what its reader still holds).
 """
 
 from __future__ import annotations
@@ -17,7 +20,6 @@ import dataclasses
 import datetime
 import os
 import pathlib
-import struct
 import time
 
 from rclpy.clock import Clock, ClockType
@@ -25,6 +27,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from fjm_control.core.cdr import cdr_header_stamp_ns
 from fjm_control.io.bag import CONTROL_DURATION_KEY, DISTROS, STORAGES, BagError, BagWriter, QosSpec
 from fjm_control.core.params import check, spec
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
@@ -45,8 +48,11 @@ class RecorderConfig:
     storage: str = spec("mcap", choices=STORAGES, read_only=True, doc="rosbag2 storage plugin")
     distro: str = spec("kilted", choices=DISTROS, read_only=True,
                        doc="message definitions and metadata version of the bag")
-    flush_period: float = spec(1.0, 0.01, 3600.0, unit="s", read_only=True,
-                               doc="write buffered messages to disk this often")
+    flush_period: float = spec(0.5, 0.01, 3600.0, unit="s", read_only=True,
+                               doc="write buffered messages to disk this often, and before any "
+                                   "message received this long after the oldest one not yet "
+                                   "written: a crash loses at most that span (and a chunk being "
+                                   "written)")
     control_duration: float = spec(0.0, 0.0, 1e7, unit="s", read_only=True,
                                    doc="seconds of control after the first step, stored in the bag "
                                        "for fjm report's step window (fjm run sets it); 0 = not known")
@@ -58,16 +64,6 @@ class RecorderConfig:
 
     def __post_init__(self) -> None:
         check(self)
-
-
-def cdr_header_stamp_ns(data: bytes) -> int | None:
-    """The ``header.stamp`` (ns) of a serialised message that starts with a std_msgs/Header
-    (JointState), read from its CDR bytes; None if they are too short."""
-    if len(data) < 12:
-        return None
-    order = "<" if data[1] & 1 else ">"
-    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
-    return sec * 1_000_000_000 + nanosec
 
 
 def _qos_spec(q) -> QosSpec:
@@ -105,7 +101,7 @@ class RecorderNode(Node):
         self.types = check_topics(topics)
         out = output if output else datetime.datetime.now().strftime("fjm_%Y%m%d_%H%M%S")
         try:
-            self.writer = BagWriter(pathlib.Path(out), c.storage, c.distro)
+            self.writer = BagWriter(pathlib.Path(out), c.storage, c.distro, chunk_s=c.flush_period)
         except BagError as exc:
             raise ValueError(f"recorder.output: {exc}") from None
         self.path = self.writer.path

@@ -25,8 +25,14 @@ Before the node module (and with it numpy and scipy) is imported, the entry poin
 is a few 4x4 products, and OpenBLAS's worker threads under SCHED_FIFO can hang the process (the
 plant pinned to one CPU waited for ever in scipy's ``expm``, its caller spinning in
 ``exec_blas_async_wait`` for a worker of the same priority on the same CPU).
-This module imports nothing but the standard library and the node table
-(:mod:`fjm_control.core.graph`, itself standard library only).
+A node started by a launcher that asked for it (:mod:`fjm_control.ros.lifeline`) is tied to
+that launcher before anything else: SIGTERM when the launcher ends, however it ends, or
+:data:`LAUNCHER_LOST` for an executable that stops after its command sources
+(``Executable.stops_last``: the plant or driver), which then stops once its command stream has
+gone quiet (:func:`fjm_control.ros.spin.spin_nodes`). SIGHUP (a closed terminal, a dropped SSH
+session) stops a node as SIGTERM does.
+This module imports nothing but the standard library, the node table
+(:mod:`fjm_control.core.graph`, itself standard library only) and :mod:`fjm_control.ros.lifeline`.
 """
 
 from __future__ import annotations
@@ -39,10 +45,14 @@ import signal
 from typing import Any, Callable, Iterator
 
 from fjm_control.core.graph import EXECUTABLES
+from fjm_control.ros import lifeline
 
 RECEIVED: list[int] = []
 """Signals received before the node's own handlers were installed."""
-STOP_SIGNALS = frozenset((signal.SIGINT, signal.SIGTERM))
+STOP_SIGNALS = frozenset((signal.SIGINT, signal.SIGTERM, signal.SIGHUP))
+LAUNCHER_LOST = signal.SIGUSR2
+"""The signal a ``stops_last`` executable gets when its launcher ends: it stops once its command
+sources are quiet, at most :data:`fjm_control.ros.spin.LOST_GRACE_S` later."""
 STACKS_SIGNAL = signal.SIGUSR1
 """Prints every thread's stack (faulthandler) and the node goes on."""
 BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
@@ -52,7 +62,7 @@ unless it is set."""
 
 @contextlib.contextmanager
 def stop_signals_held() -> Iterator[None]:
-    """SIGINT and SIGTERM blocked in the calling thread meanwhile: a process started inside
+    """SIGINT, SIGTERM and SIGHUP blocked in the calling thread meanwhile: a process started inside
     inherits the block until its entry point takes them (a signal to this process meanwhile waits
     for the end of the block)."""
     old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
@@ -66,12 +76,15 @@ def _record(signum: int, frame: Any) -> None:
     RECEIVED.append(signum)
 
 
-def _entry(target: str) -> Callable[[], int]:
+def _entry(target: str, stops_last: bool = False) -> Callable[[], int]:
     module, func = target.split(":")
+    lost = LAUNCHER_LOST if stops_last else signal.SIGTERM
 
     def main() -> int:
-        signal.signal(signal.SIGINT, _record)
-        signal.signal(signal.SIGTERM, _record)
+        for sig in (*STOP_SIGNALS, LAUNCHER_LOST):
+            signal.signal(sig, _record)
+        if lifeline.tie(lost) == lifeline.GONE:
+            RECEIVED.append(signal.SIGTERM)
         faulthandler.register(STACKS_SIGNAL, all_threads=True)
         signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
         for var in BLAS_THREADS:
@@ -83,4 +96,4 @@ def _entry(target: str) -> Callable[[], int]:
 
 
 for _name, _exe in EXECUTABLES.items():
-    globals()[_name] = _entry(f"{_exe.module}:main")
+    globals()[_name] = _entry(f"{_exe.module}:main", _exe.stops_last)

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import contextlib
 import faulthandler
+import json
+import os
 import signal
 import sys
 import time
@@ -21,10 +23,16 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 RCLError = _rclpy.RCLError
 """What ``rclpy.init`` raises on ROS arguments it cannot use (an unparsable parameter file)."""
 
-from fjm_control.ros import entry, realtime
+from fjm_control.ros import entry, lifeline, realtime
 from fjm_control.ros.parameters import warn_unknown_overrides
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+LOST_GRACE_S = 2.0
+"""s a node that stops after its command sources (``commands_quiet()``) waits for them to go quiet
+once its launcher is gone (:data:`fjm_control.ros.entry.LAUNCHER_LOST`), before it stops anyway."""
+REPORT_ENV = "FJM_NODE_REPORTS"
+"""A directory where each node writes ``<node name>.json`` as it exits: its counts of refused
+input by kind (``bad_input``). ``fjm run`` sets it and reports the counts with the run."""
 
 TEARDOWN_S = 10
 """s a process's middleware teardown (destroying its nodes, shutting rclpy down) may take: then
@@ -166,10 +174,20 @@ def wait_for_acks(nodes: Sequence[Any]) -> bool:
     return ok
 
 
+def _quiet_or_late(nodes: Sequence[Node], lost_at: float) -> bool:
+    """Every node with ``commands_quiet()`` has no live command source, or :data:`LOST_GRACE_S`
+    has passed since ``lost_at`` (``time.monotonic`` s)."""
+    if time.monotonic() - lost_at >= LOST_GRACE_S:
+        return True
+    return all(n.commands_quiet() for n in nodes if getattr(n, "commands_quiet", None) is not None)
+
+
 def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool] | None = None,
-               period: float = 0.1) -> None:
+               period: float = 0.1, lost: list[int] | None = None) -> None:
     """Spin ``nodes`` on one executor in slices of at most ``period`` s until ``stop`` is not
-    empty, a node is ``finished`` or ``until()`` (asked at most every ``period`` s) is true; then
+    empty, a node is ``finished``, ``until()`` (asked at most every ``period`` s) is true, or
+    ``lost`` is not empty (the launcher is gone) and the nodes' command sources are quiet
+    (:func:`_quiet_or_late`); then
     let the nodes that drain take in what is still arriving (:func:`drain`), call each node's
     ``on_exit``, wait for its readers to acknowledge what it published (:func:`wait_for_acks`),
     and shut the executor down."""
@@ -178,8 +196,14 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
         for node in nodes:
             executor.add_node(node)
         next_check = 0.0
+        lost_at = None
         while not stop and rclpy.ok() and not any(getattr(n, "finished", False) for n in nodes):
-            executor.spin_once(timeout_sec=period)
+            executor.spin_once(timeout_sec=min(period, 0.01) if lost else period)
+            if lost:
+                lost_at = lost_at if lost_at is not None else time.monotonic()
+                if _quiet_or_late(nodes, lost_at):
+                    nodes[0].get_logger().warning("launcher gone: stopping")
+                    break
             if until is not None:
                 now = time.monotonic()
                 if now >= next_check:
@@ -198,10 +222,25 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
         executor.shutdown()
 
 
+def write_report(node: Node, directory: str) -> None:
+    """``<directory>/<node name>.json``: the node's counts of refused input (:data:`REPORT_ENV`);
+    never raises."""
+    bad = getattr(node, "bad", None)
+    try:
+        path = os.path.join(directory, f"{node.get_name()}.json")
+        with open(path + ".tmp", "w") as f:
+            json.dump({"bad_input": dict(bad.counts) if bad is not None else {}}, f)
+        os.replace(path + ".tmp", path)
+    except (OSError, TypeError, ValueError) as exc:
+        node.get_logger().warning(f"could not write the exit report into {directory}: {exc}")
+
+
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: str) -> int:
-    """Apply the real-time request of the environment (before ``rclpy.init``, so the
-    middleware's threads inherit it), init rclpy with ``args``, stop on SIGINT/SIGTERM (also one
-    received before, see :mod:`fjm_control.ros.entry`), build the nodes, apply the GC mode, log
+    """Tie the process to its launcher if one asked (:mod:`fjm_control.ros.lifeline`; an entry
+    point has done so already), apply the real-time request of the environment (before
+    ``rclpy.init``, so the middleware's threads inherit it), init rclpy with ``args``, stop on
+    SIGINT/SIGTERM/SIGHUP (also one received before, see :mod:`fjm_control.ros.entry`), or once
+    the launcher is gone, build the nodes, apply the GC mode, log
     ``ready`` from each (a client's proof that the process has matched it, see
     :mod:`fjm_control.ros.first_call`), spin them together until a signal or a node is
     ``finished``, then destroy them and shut down, within :func:`bounded_teardown`.
@@ -209,6 +248,8 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
     Returns 0, or 2 when a parameter file cannot be read, the real-time variables or the ROS
     arguments cannot be parsed or a node refuses its parameters (``prog: message`` on stderr).
     Overrides that name no parameter of a node are logged as a warning."""
+    if lifeline.tie() == lifeline.GONE:
+        return 0
     for path in params_files(args):
         try:
             with open(path, "rb"):
@@ -228,7 +269,9 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
         print(f"{prog}: the ROS arguments could not be used: {exc}", file=sys.stderr)
         return 2
     stop: list[int] = []
+    lost: list[int] = []
     record_signals(stop)
+    record_signals(lost, (entry.LAUNCHER_LOST,))
     if entry.RECEIVED:
         rclpy.try_shutdown()
         return 0
@@ -246,7 +289,11 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
         for refused in refusals:
             nodes[0].get_logger().warning(f"real-time request refused: {refused}")
         realtime.apply_gc(gc_mode)
-        spin_nodes(nodes, stop)
+        spin_nodes(nodes, stop, lost=lost)
+        reports = os.environ.get(REPORT_ENV)
+        if reports:
+            for node in nodes:
+                write_report(node, reports)
     finally:
         with bounded_teardown():
             for node in nodes:

@@ -379,10 +379,11 @@ def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = Fa
     reason under ``short``; its logs are kept (any failure's are), the others' removed."""
     import pathlib
 
-    from fjm_control.tools.run import RunSpec, ShortRun, run as run_graph, scratch_dir
+    from fjm_control.tools.logdirs import scratch
+    from fjm_control.tools.run import RunSpec, ShortRun, run as run_graph
 
     try:
-        with scratch_dir("fjm_bench_") as tmp:
+        with scratch("bench") as tmp:
             kw["out"] = tmp / "run"
             if params:
                 f = pathlib.Path(tmp) / "overrides.yaml"

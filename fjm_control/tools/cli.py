@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
+
+from fjm_control.ros import lifeline
 
 COMMANDS = {
     "run": ("fjm_control.tools.run", "run a control scheme as separate ROS nodes on the simulated plant"),
@@ -13,6 +16,7 @@ COMMANDS = {
     "bench": ("fjm_control.tools.bench", "speed of the fuzzy engine and of the offline loop"),
     "check-driver": ("fjm_control.tools.check_driver", "check the joint-state publisher against docs/hardware.md"),
     "report": ("fjm_control.tools.report", "metrics and figures of a recorded rosbag2 run, one row per step"),
+    "reindex": ("fjm_control.tools.reindex", "make a bag whose recorder died before closing it readable again"),
     "identify": ("fjm_control.tools.identify", "estimate the deflection mode from a bag; rank and write shapers"),
     "link-profile": ("fjm_control.tools.twohost", "the Fast DDS profile of one host of a two-host deployment"),
 }
@@ -35,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"fjm: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
         return 2
+    if lifeline.tie() == lifeline.GONE:
+        return 128 + signal.SIGTERM
     module = importlib.import_module(COMMANDS[name][0])
     return int(module.main(rest) or 0)
 

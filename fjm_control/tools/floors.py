@@ -43,6 +43,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from fjm_control.core.cdr import HubWriter, decode_joint_state
+from fjm_control.ros import lifeline
 from fjm_plant_sim.stats import jitter_us, percentiles as plant_percentiles
 
 LOOP_CHAIN = ("plant_sim", "pd_flc", "mixer")
@@ -62,7 +63,8 @@ PERIOD_S = 1e-3
 @contextlib.contextmanager
 def busy_loops(n: int) -> Iterator[None]:
     """``n`` processes of ``yes > /dev/null`` at normal priority meanwhile (each keeps a core busy)."""
-    procs = [subprocess.Popen(["yes"], stdout=subprocess.DEVNULL) for _ in range(n)]
+    procs = [subprocess.Popen(lifeline.wrap(["yes"]), stdout=subprocess.DEVNULL, env=lifeline.child_env())
+             for _ in range(n)]
     try:
         yield
     finally:
@@ -192,14 +194,16 @@ def _realtime_env(name: str, realtime: bool, cpu_latency: bool | None) -> tuple[
 
 
 def _python(*args: str) -> list[str]:
-    return [sys.executable, "-m", "fjm_control.tools.floors", *args]
+    """A mode of this module in a process of its own, tied to this one (with
+    :func:`~fjm_control.ros.lifeline.child_env`)."""
+    return lifeline.wrap([sys.executable, "-m", "fjm_control.tools.floors", *args])
 
 
 def measure_sleeper(seconds: float, realtime: bool = True, cpu_latency: bool | None = None) -> dict:
     """The sleeper in a process of its own at the plant's priority (``realtime``) with the CPU
     latency request ``fjm run`` would hold (``cpu_latency``: None) or not: its jitter."""
     extra, cpu = _realtime_env("plant_sim", realtime, cpu_latency)
-    env = {**os.environ, **extra}
+    env = lifeline.child_env({**os.environ, **extra})
     out = subprocess.run(_python("sleeper", "--seconds", str(seconds)), env=env, capture_output=True, text=True,
                          timeout=seconds + 60)
     if out.returncode != 0:
@@ -212,25 +216,25 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
     """The ring of :data:`LOOP_CHAIN`'s nodes, separate or composed, in ``fjm run``'s environment
     (private domain, ``transport``'s profile, the publication mode and real-time settings ``fjm
     run`` would choose; ``cpu_latency`` None: its default)."""
-    import tempfile
-
+    from fjm_control.tools.logdirs import scratch
     from fjm_control.tools.run import PUBLICATION_ENV, publication_choice, ros_env
 
     cpu = _realtime_env(LOOP_CHAIN[0], realtime, cpu_latency)[1]
     env = ros_env(transport)
     env[PUBLICATION_ENV] = publication_choice(None, composed, env)[0].upper()
     size = len(LOOP_CHAIN)
-    with tempfile.TemporaryDirectory(prefix="fjm_floor_") as tmp:
-        out = pathlib.Path(tmp) / "ring.json"
-        env.setdefault("ROS_LOG_DIR", str(pathlib.Path(tmp) / "ros"))
+    with scratch("floor") as tmp:
+        out = tmp / "ring.json"
+        env.setdefault("ROS_LOG_DIR", str(tmp / "ros"))
         common = ("--nodes", str(size), "--seconds", str(seconds), "--out", str(out))
         if composed:
             procs = [subprocess.Popen(_python("ring", "--index", "all", *common),
-                                      env={**env, **_realtime_env("composed", realtime, cpu_latency)[0]},
+                                      env=lifeline.child_env({**env, **_realtime_env("composed", realtime,
+                                                                                      cpu_latency)[0]}),
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)]
         else:
             procs = [subprocess.Popen(_python("ring", "--index", str(i), *common),
-                                      env={**env, **_realtime_env(name, realtime, cpu_latency)[0]},
+                                      env=lifeline.child_env({**env, **_realtime_env(name, realtime, cpu_latency)[0]}),
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
                      for i, name in reversed(list(enumerate(LOOP_CHAIN)))]
         first = procs[-1]

@@ -21,12 +21,12 @@ from __future__ import annotations
 import contextlib
 import os
 import pathlib
-import tempfile
 from typing import Callable, Iterator
 
 import numpy as np
 
 from fjm_control.ros.hop_trace import ENV
+from fjm_control.tools.logdirs import scratch
 
 PATH = (("to pd_flc", ("plant_sim", "pub"), ("pd_flc", "in")),
         ("pd_flc", ("pd_flc", "in"), ("pd_flc", "pub")),
@@ -80,10 +80,10 @@ def budget(marks: dict[tuple[str, str], dict[int, int]]) -> dict:
 def traced() -> Iterator[pathlib.Path]:
     """A fresh directory named in ``FJM_HOP_TRACE`` meanwhile (the nodes a run starts inherit it)."""
     old = os.environ.get(ENV)
-    with tempfile.TemporaryDirectory(prefix="fjm_hops_") as d:
-        os.environ[ENV] = d
+    with scratch("hops") as d:
+        os.environ[ENV] = str(d)
         try:
-            yield pathlib.Path(d)
+            yield d
         finally:
             if old is None:
                 os.environ.pop(ENV, None)

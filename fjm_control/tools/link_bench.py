@@ -18,12 +18,13 @@ import json
 import pathlib
 import subprocess
 import sys
-import tempfile
 
 from fjm_control.core.graph import sample_readers
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
+from fjm_control.ros import lifeline
 from fjm_control.ros.entry import stop_signals_held
-from fjm_control.tools.run import scratch_dir, stop_all
+from fjm_control.tools.logdirs import scratch
+from fjm_control.tools.run import stop_all
 from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
 
 DELAYS_MS = (0.0, 2.0, 4.0, 6.0, 8.0)
@@ -36,9 +37,9 @@ def _bin(name: str) -> str:
 
 
 def _fjm_run(prefix: list[str], env: dict, scheme: str, duration: float, extra: list[str]) -> dict:
-    with scratch_dir("fjm_link_run_") as out:
+    with scratch("link_run") as out:
         p = subprocess.run([*prefix, _bin("fjm"), "run", "--scheme", scheme, "--duration", repr(duration),
-                            "--out", str(out), "--json", *extra], env=env, capture_output=True, text=True,
+                            "--out", str(out), "--json", *extra], env=lifeline.child_env(env), capture_output=True, text=True,
                            timeout=600 + 4 * duration)
         if p.returncode != 0:
             raise RuntimeError(f"fjm run failed ({p.returncode}; logs in {out}): {p.stderr[-1500:]}")
@@ -70,9 +71,9 @@ def _across(hosts: TwoHosts, tmp: pathlib.Path, envs: dict, scheme: str, duratio
         if delay_ms is not None:
             plant_args += ["-r", "/fjm/voltage_cmd:=/fjm/voltage_cmd_delayed"]
             procs["relay"] = subprocess.Popen(hosts.rig.command([sys.executable, "-m", RELAY, repr(delay_ms * 1e-3)]),
-                                              env=envs["rig"], stdout=logs["relay"], stderr=subprocess.STDOUT)
+                                              env=lifeline.child_env(envs["rig"]), stdout=logs["relay"], stderr=subprocess.STDOUT)
         with stop_signals_held():
-            procs["plant_sim"] = subprocess.Popen(hosts.rig.command(plant_args), env=envs["rig"],
+            procs["plant_sim"] = subprocess.Popen(hosts.rig.command(plant_args), env=lifeline.child_env(envs["rig"]),
                                                   stdout=logs["plant_sim"], stderr=subprocess.STDOUT)
         result = _fjm_run(hosts.ctl.command([]), envs["ctl"], scheme, duration, ["--plant", "external"])
     finally:
@@ -98,8 +99,7 @@ def bench_link(scheme: str, duration: float, delays_ms: tuple[float, ...] = DELA
     result = _fjm_run([], env, scheme, duration, ["--transport", "udp"])
     rows["one host (UDP)"] = _figures(result, result["run"].get("plant", {}), scheme, ref)
     step()
-    with tempfile.TemporaryDirectory(prefix="fjm_link_") as t, TwoHosts() as hosts:
-        tmp = pathlib.Path(t)
+    with scratch("link") as tmp, TwoHosts() as hosts:
         envs = {}
         for name, host in (("rig", hosts.rig), ("ctl", hosts.ctl)):
             profile = tmp / f"{name}.xml"

@@ -16,7 +16,8 @@ from typing import Callable
 
 from fjm_control.offline.closed_loop import SCHEMES
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
-from fjm_control.tools.run import DEFAULT_TRANSPORT, RunSpec, scratch_dir
+from fjm_control.tools.logdirs import scratch
+from fjm_control.tools.run import DEFAULT_TRANSPORT, RunSpec
 
 GRAPH_SCHEME = "pd_flc_flc"
 """The scheme of the bench's live graph and of the targets."""
@@ -42,7 +43,7 @@ def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[], obje
         ref = delay_margin(scheme).rows[0][1]
         runs = []
         for _ in range(n):
-            with scratch_dir("fjm_bench_rec_") as tmp:
+            with scratch("bench_rec") as tmp:
                 res = run_graph(RunSpec(scheme, duration, out=tmp / "run", bag=tmp / "bag"), log=lambda s: None)
             bag = res["run"].get("bag", {})
             plant = res["run"].get("plant", {})

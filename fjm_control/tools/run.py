@@ -21,7 +21,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 import zipfile
 from collections.abc import Iterable
@@ -35,11 +34,13 @@ from fjm_control.offline.delay_margin import delay_margin
 from fjm_control.offline.evaluation import paper_metrics
 from fjm_control.offline.steps import control_end, first_step_time, schedule_steps
 from fjm_plant_sim.stats import jitter_us, percentiles, series_file
+from fjm_control.tools import logdirs
 from fjm_control.tools.progress import bar
 from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.stacks import save_native_stacks
+from fjm_control.ros import lifeline
 from fjm_control.ros.entry import STACKS_SIGNAL, stop_signals_held
-from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S, TEARDOWN_SPIN
+from fjm_control.ros.spin import REPORT_ENV, TEARDOWN_CUT, TEARDOWN_S, TEARDOWN_SPIN
 from fjm_control.ros.realtime import (CPU_LATENCY_ENV, ENV as REALTIME_ENV, GC_ENV, GC_MODES as NODE_GC_MODES,
                                      permitted as realtime_permitted)
 
@@ -285,6 +286,12 @@ class Recording:
     last_ns: int | None = None
     added_at: float = 0.0
     """``time.monotonic()`` of the newest sample taken in."""
+    bad: dict[str, int] = field(default_factory=dict)
+    """Messages refused, by ``"<topic>: <why>"``."""
+
+    def refuse(self, topic: str, why: str) -> None:
+        key = f"{topic}: {why}"
+        self.bad[key] = self.bad.get(key, 0) + 1
 
     def add(self, ns: int, row: tuple[float, ...]) -> None:
         self.samples[ns] = row
@@ -299,13 +306,28 @@ class Recording:
         return np.array(keys, dtype=np.int64), np.array([self.samples[k] for k in keys])
 
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+"""Signals that stop ``fjm run`` in order (its nodes one at a time, the plant after its command
+sources, the recorder last, which closes the bag), then end it with :class:`Interrupted`."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """``fjm run`` stopped by ``signum`` (one of :data:`STOP_SIGNALS`), its nodes stopped."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
 def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     """Record the joint states (by joint name) and the schedule into ``rec`` until ``stop_when(rec)``
-    or ``timeout`` s; ``on_tick(node)`` once first, then ``on_tick(None)`` every 0.05 s. Then
-    ``stop()`` stops the graph and returns the names of its nodes, and this process's node is
-    destroyed once they have left its graph (:func:`~fjm_control.ros.spin.wait_gone`), not while
-    they tear down (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), within
-    :func:`~fjm_control.ros.spin.bounded_teardown`. KeyboardInterrupt on SIGINT, after clean-up."""
+    or ``timeout`` s; a message that cannot be read is counted in ``rec.bad``; ``on_tick(node)``
+    once first, then ``on_tick(None)`` every 0.05 s. Then ``stop()`` stops the graph and returns
+    the names of its nodes, and this process's node is destroyed once they have left its graph
+    (:func:`~fjm_control.ros.spin.wait_gone`), not while they tear down
+    (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), within
+    :func:`~fjm_control.ros.spin.bounded_teardown`. :class:`Interrupted` on one of
+    :data:`STOP_SIGNALS`, after clean-up."""
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -323,11 +345,14 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
         try:
             msg = decode_joint_state(data)
             rec.add(read_stamp(msg.header.stamp), read_joint_sample(msg))
-        except BadMessage:
-            pass
+        except BadMessage as exc:
+            rec.refuse(JOINT_STATES, str(exc))
 
     def on_ref(msg: Float64MultiArray) -> None:
-        rec.schedule = read_schedule(msg)
+        try:
+            rec.schedule = read_schedule(msg)
+        except BadMessage as exc:
+            rec.refuse(REFERENCE, str(exc))
 
     def until() -> bool:
         on_tick(None)
@@ -337,20 +362,21 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     node.create_subscription(Float64MultiArray, REFERENCE, on_ref, LATCHED_QOS)
     start = time.monotonic()
     interrupted: list[int] = []
-    old = record_signals(interrupted, (signal.SIGINT,))
+    old = record_signals(interrupted, STOP_SIGNALS)
     try:
         on_tick(node)
         spin_nodes([node], interrupted, until, period=0.05)
     finally:
-        signal.signal(signal.SIGINT, old[signal.SIGINT])
         try:
             wait_gone(node, stop())
         finally:
             with bounded_teardown():
                 node.destroy_node()
                 rclpy.try_shutdown()
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
     if interrupted:
-        raise KeyboardInterrupt
+        raise Interrupted(interrupted[0])
 
 
 def stop_all(procs: dict[str, subprocess.Popen], grace: float = STOP_GRACE_S) -> dict[str, int]:
@@ -520,15 +546,6 @@ def cpu_latency_choice(asked: bool | None) -> tuple[bool, str]:
     return asked, "--cpu-latency" if asked else "--no-cpu-latency"
 
 
-@contextlib.contextmanager
-def scratch_dir(prefix: str):
-    """A new directory in the temporary directory for a run's logs and bag: removed when the block
-    ends normally, kept (and named by the error) when it raises."""
-    d = pathlib.Path(tempfile.mkdtemp(prefix=prefix))
-    yield d
-    shutil.rmtree(d, ignore_errors=True)
-
-
 def realtime_env(name: str, on: bool, gc_mode: str, pin: bool = False, cpu_latency: bool = False) -> dict[str, str]:
     """The real-time variables of executable ``name``'s process (:mod:`fjm_control.ros.realtime`):
     its ``rt_priority`` when ``on`` (``pin``: the plant alone on the last CPU, the rest on the
@@ -552,10 +569,13 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so far."""
     scheme, duration, lockstep, out, bag = spec.scheme, spec.duration, spec.lockstep, spec.out, spec.bag
     idle_readers, plant = spec.idle_readers, spec.plant
-    logdir = out / "logs" if out is not None else pathlib.Path(tempfile.mkdtemp(prefix="fjm_run_"))
+    logdir = out / "logs" if out is not None else logdirs.new_dir("run")
     logdir.mkdir(parents=True, exist_ok=True)
     env = ros_env(spec.transport)
     env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
+    reports = logdir / "reports"
+    reports.mkdir(exist_ok=True)
+    env[REPORT_ENV] = str(reports)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
                                            "FASTDDS_DEFAULT_PROFILES_FILE") if k in env})
     rec = Recording()
@@ -589,7 +609,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             launches[f"idle_reader_{i}"] = [sys.executable, "-m", IDLE_READER]
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
-            penv = env if name.startswith("idle_reader") else env | realtime_env(name, rt_on, gc_mode, spec.pin, cpu_on)
+            penv = lifeline.child_env(env if name.startswith("idle_reader")
+                                      else env | realtime_env(name, rt_on, gc_mode, spec.pin, cpu_on))
             # Entry points take SIGINT/SIGTERM once they can (fjm_control/ros/entry.py); the idle
             # readers are plain modules.
             with stop_signals_held() if name in EXECUTABLES else contextlib.nullcontext():
@@ -601,7 +622,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
             f"{pub_mode} publication: {pub_why}; logs in {logdir}")
 
     def done(r: Recording) -> bool:
-        if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed")):
+        if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed", "recorder")):
             return True
         if lockstep:
             plant = procs.get("plant_sim", procs.get("composed"))
@@ -642,6 +663,7 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
 
     _record(done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
     wall = time.monotonic() - t0
+    recorder_code = codes.pop("recorder", None)
     crashed = crashed_nodes(codes, shm_before, log)
     if crashed:
         tails = {n: (logdir / f"{n}.log").read_text()[-2000:] for n in crashed}
@@ -681,8 +703,14 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     mixer_stats = logdir / "mixer_stats.json"
     if mixer_stats.exists():
         result["run"]["mixer"] = json.loads(mixer_stats.read_text())
+    result["run"]["bad_input"] = bad_input(rec, reports)
     if bag is not None:
-        result["run"]["bag"] = bag_summary(bag, result["run"].get("plant", {}).get("samples"))
+        published = result["run"].get("plant", {}).get("samples")
+        if crashed_nodes({"recorder": recorder_code}, shm_before, log):
+            log(f"fjm run: warning: the recorder exited with {recorder_code}; {recorder_tail(logdir)}")
+            result["run"]["bag"] = recover_bag(bag, published, recorder_code)
+        else:
+            result["run"]["bag"] = bag_summary(bag, published)
     if out is not None:
         np.savez(out / f"{scheme}.npz", stamp_ns=stamps, data=data)
     return result
@@ -708,6 +736,45 @@ def windowed_timing(plant_stats: dict, path: str, start: int, end: int, period: 
     if ticks.size > 2:
         out["jitter_us_whole_run"] = plant_stats.get("jitter_us")
         out["jitter_us"] = percentiles(jitter_us(ticks, period))
+    return out
+
+
+def bad_input(rec: Recording, reports: pathlib.Path) -> dict[str, dict[str, int]]:
+    """Messages refused during the run, by reader: this process's (``fjm_run``) and each node's
+    exit report (:data:`~fjm_control.ros.spin.REPORT_ENV`); a report that cannot be read is
+    named as such."""
+    out = {"fjm_run": dict(rec.bad)}
+    for path in sorted(reports.glob("*.json")):
+        try:
+            out[path.stem] = {str(k): int(v) for k, v in json.loads(path.read_text())["bad_input"].items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+            out[path.stem] = {f"exit report unreadable: {exc}": 1}
+    return out
+
+
+def recorder_tail(logdir: pathlib.Path) -> str:
+    """The last line of the recorder's log, for a warning."""
+    try:
+        lines = (logdir / "recorder.log").read_text().strip().splitlines()
+    except OSError:
+        return "no recorder log"
+    return f"its log ends: {lines[-1][-300:]}" if lines else "its log is empty"
+
+
+def recover_bag(bag: pathlib.Path, published: int | None, code: int) -> dict:
+    """The bag of a recorder that died (exit ``code``): rebuilt by :func:`fjm_control.io.reindex.reindex`
+    when it was left unclosed, then summarised as :func:`bag_summary` does, with ``recorder_exit``
+    and ``reindex`` (what was recovered) or ``error``."""
+    from fjm_control.io.bag import BagError
+    from fjm_control.io.reindex import reindex
+
+    out: dict = {"path": str(bag), "recorder_exit": code}
+    try:
+        if not (bag / "metadata.yaml").exists():
+            out["reindex"] = reindex(bag).as_dict()
+        out |= bag_summary(bag, published)
+    except (BagError, OSError) as exc:
+        out["error"] = str(exc)
     return out
 
 
@@ -816,9 +883,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("fjm run: interrupted; all nodes stopped", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"fjm run: stopped by {signal.Signals(signum).name}; all nodes stopped"
+              + (f", bag {a.bag} closed" if a.bag is not None and (a.bag / "metadata.yaml").exists() else ""),
+              file=sys.stderr)
+        return 128 + signum
     if a.json:
         print(json.dumps(result))
         return 0
@@ -837,11 +907,24 @@ def main(argv: list[str] | None = None) -> int:
               f"{lat['max'] * 1e-3:.2f} ms against a delay margin of {r['delay_margin_ms']:g} ms"
               + ("" if lat["max"] * 1e-3 < r["delay_margin_ms"] else
                  " (max beyond it: the response may not be the paper's)"))
+    refused = {who: kinds for who, kinds in r.get("bad_input", {}).items() if kinds}
+    if refused:
+        print("input refused: " + "; ".join(
+            f"{who} " + ", ".join(f"{n} {kind}" for kind, n in sorted(kinds.items(), key=lambda kv: -kv[1])[:3])
+            + (", ..." if len(kinds) > 3 else "") for who, kinds in refused.items())
+            + " (run.bad_input in --json; each node's log)")
     if "bag" in r:
         b = r["bag"]
-        print(f"bag {b['path']} ({b['storage']}): {b['joint_states_recorded']} joint states of "
-              f"{b['joint_states_published']} published; " +
-              ", ".join(f"{t} {n}" for t, n in b["messages"].items()))
+        if "reindex" in b:
+            x = b["reindex"]
+            print(f"the recorder died ({b['recorder_exit']}); its bag was reindexed: {x['messages']} messages "
+                  f"recovered, up to {x['last_log_s']:.3f} s of log time")
+        if "error" in b:
+            print(f"bag {b['path']}: {b['error']}")
+        else:
+            print(f"bag {b['path']} ({b['storage']}): {b['joint_states_recorded']} joint states of "
+                  f"{b['joint_states_published']} published; " +
+                  ", ".join(f"{t} {n}" for t, n in b["messages"].items()))
     return 0
 
 

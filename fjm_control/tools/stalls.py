@@ -48,7 +48,6 @@ import pathlib
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -56,7 +55,9 @@ from typing import Callable
 from fjm_control.core.graph import SAMPLE_READERS
 from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
 from fjm_plant_sim.stats import GAP_S
+from fjm_control.ros import lifeline
 from fjm_control.ros.entry import stop_signals_held
+from fjm_control.tools.logdirs import new_dir
 from fjm_control.tools.shm import clean_shm, shm_entries
 from fjm_control.tools.run import (TRANSPORTS, RunSpec, command, node_args, realtime_choice, realtime_env,
                                    ros_env, stop_all)
@@ -271,7 +272,8 @@ class KillGraph:
         log = open(self.logdir / f"{name}.{k}.log", "w")
         cmd = command(name) + node_args(name, self.run_spec, self.logdir, self.overrides.get(name))
         with stop_signals_held():
-            self.procs[name] = subprocess.Popen(cmd, env=self.env | realtime_env(name, self.realtime, "normal"),
+            env = lifeline.child_env(self.env | realtime_env(name, self.realtime, "normal"))
+            self.procs[name] = subprocess.Popen(cmd, env=env,
                                                 stdout=log, stderr=subprocess.STDOUT,
                                                 start_new_session=True)
 
@@ -317,7 +319,7 @@ def measure(spec: StallSpec, step: Callable[[float], object] = lambda s: None,
     the victim found dead at a kill (restarted), ``logs``, ``per_kill.killed_s`` (s after the
     first node started); ``step(seconds)`` after each kill
     with its planned seconds. RuntimeError if the plant dies or writes no statistics."""
-    logdir = logdir if logdir is not None else pathlib.Path(tempfile.mkdtemp(prefix=f"fjm_stalls_{spec.transport}_"))
+    logdir = logdir if logdir is not None else new_dir(f"stalls_{spec.transport}")
     logdir.mkdir(parents=True, exist_ok=True)
     shm_before = shm_entries()
     graph = KillGraph(spec, logdir)

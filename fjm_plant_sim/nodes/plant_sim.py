@@ -138,6 +138,11 @@ class PlantSimNode(Node):
         """The run is over: ``duration`` reached, the sample clock failed, or stopping."""
         return self.loop.finished
 
+    def commands_quiet(self) -> bool:
+        """No command newer than ``command_timeout``: the watchdog applies 0 V (the graph's stop
+        when the launcher is gone, :func:`fjm_control.ros.spin.spin_nodes`)."""
+        return self.core.commands_quiet(time.monotonic())
+
     def readers_ready(self) -> bool:
         """``wait_for_subscribers`` readers matched and, when waiting at all, a command source."""
         n = self.config.wait_for_subscribers

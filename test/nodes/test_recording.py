@@ -220,7 +220,7 @@ def test_the_recorder_reads_a_joint_states_stamp_from_its_cdr_bytes():
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    from fjm_control.nodes.recorder import cdr_header_stamp_ns
+    from fjm_control.core.cdr import cdr_header_stamp_ns
 
     m = JointState()
     m.header.stamp.sec, m.header.stamp.nanosec = 1_797_000_123, 999_999_999

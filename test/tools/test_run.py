@@ -205,20 +205,6 @@ def test_node_names_are_the_processes_and_what_composed_holds():
     assert node_names(["reference", "mixer"], ("plant_sim",)) == {"reference", "mixer"}
 
 
-def test_a_scratch_directory_is_removed_after_a_run_and_kept_when_it_fails(tmp_path, monkeypatch):
-    from fjm_control.tools.run import scratch_dir
-
-    monkeypatch.setenv("TMPDIR", str(tmp_path))
-    monkeypatch.setattr("tempfile.tempdir", None)
-    with scratch_dir("fjm_t_") as d:
-        (d / "log").write_text("x")
-    assert not d.exists()
-    with pytest.raises(RuntimeError):
-        with scratch_dir("fjm_t_") as kept:
-            raise RuntimeError("the run failed")
-    assert kept.exists() and kept.parent == tmp_path
-
-
 def test_each_node_gets_its_priority_and_the_gc_mode_only_when_asked():
     from fjm_control.core.graph import EXECUTABLES
     from fjm_control.ros.realtime import CPU_LATENCY_ENV, ENV, GC_ENV

@@ -1,0 +1,111 @@
+"""fjm_control/ros/lifeline.py: a child tied to its launcher ends when the launcher ends, however
+it ends; one that nobody asked to tie, or whose variable is stale, is tied to nothing."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import psutil
+import pytest
+
+from fjm_control.ros import lifeline
+
+TIE = "from fjm_control.ros import lifeline; print(lifeline.tie(), flush=True)"
+GONE_S = 30.0
+"""s a test waits for a process the kernel has signalled to be gone (a loaded machine's bound)."""
+
+
+def _dead_pid() -> int:
+    p = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
+                       check=True)
+    return int(p.stdout)
+
+
+def _gone(pid: int, timeout: float = GONE_S) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        try:
+            if psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
+                return True
+        except psutil.NoSuchProcess:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.parametrize("case, want", [("unset", lifeline.UNTIED), ("parent", lifeline.TIED),
+                                        ("dead", lifeline.GONE), ("live other", lifeline.UNTIED),
+                                        ("garbage", lifeline.UNTIED)])
+def test_tie_tells_tied_untied_and_gone_apart(case, want):
+    env = {k: v for k, v in os.environ.items() if k != lifeline.ENV}
+    value = {"unset": None, "parent": str(os.getpid()), "dead": str(_dead_pid()),
+             "live other": str(os.getppid()), "garbage": "12ab"}[case]
+    if value is not None:
+        env[lifeline.ENV] = value
+    code = TIE + "; import os; print(os.environ.get('FJM_LAUNCHER_PID'))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert out.stdout.split("\n")[:2] == [want, "None"], out.stderr
+
+
+LAUNCHER = textwrap.dedent("""
+    import subprocess, sys, time
+    from fjm_control.ros import lifeline
+    child = subprocess.Popen(sys.argv[1:], env=lifeline.child_env())
+    print(child.pid, flush=True)
+    time.sleep(600)
+""")
+
+
+def _launch(cmd: list[str]) -> tuple[subprocess.Popen, int]:
+    launcher = subprocess.Popen([sys.executable, "-c", LAUNCHER, *cmd], stdout=subprocess.PIPE, text=True)
+    return launcher, int(launcher.stdout.readline())
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM, signal.SIGHUP])
+def test_a_tied_child_ends_with_its_launcher(how, tmp_path):
+    ready = tmp_path / "ready"
+    child_code = TIE + f"; open({str(ready)!r}, 'w').close(); import time; time.sleep(600)"
+    launcher, child = _launch([sys.executable, "-c", child_code])
+    end = time.monotonic() + GONE_S
+    while not ready.exists() and time.monotonic() < end:
+        time.sleep(0.02)
+    assert ready.exists()
+    launcher.send_signal(how)
+    launcher.wait(timeout=60)
+    assert _gone(child)
+
+
+def test_the_wrapper_ties_a_command_that_is_not_an_fjm_entry_point():
+    launcher, child = _launch(lifeline.wrap(["sleep", "600"]))
+    end = time.monotonic() + GONE_S
+    while psutil.Process(child).name() != "sleep" and time.monotonic() < end:
+        time.sleep(0.02)
+    assert psutil.Process(child).name() == "sleep"
+    launcher.kill()
+    launcher.wait(timeout=60)
+    assert _gone(child)
+
+
+def test_a_launcher_that_died_before_the_child_tied_stops_the_child(tmp_path):
+    """The child ties only after the launcher is dead (a launcher killed between fork and exec,
+    or during the child's start-up): it finds its parent is no longer the launcher."""
+    go = tmp_path / "go"
+    child_code = (f"import os, time\nwhile not os.path.exists({str(go)!r}): time.sleep(0.01)\n" + TIE)
+    out = tmp_path / "out"
+    launcher, child = _launch(["sh", "-c", f'exec "$0" -c "$1" > {out}', sys.executable, child_code])
+    launcher.kill()
+    launcher.wait(timeout=60)
+    go.touch()
+    assert _gone(child)
+    assert out.read_text().strip() == lifeline.GONE
+
+
+def test_the_wrapper_without_a_command_says_how_to_use_it():
+    p = subprocess.run([sys.executable, "-m", "fjm_control.ros.lifeline"], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2 and "usage" in p.stderr
