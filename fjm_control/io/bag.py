@@ -365,6 +365,11 @@ def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:
             topic = conn.topic
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as exc:
+                key = f"{topic}: undecodable {conn.msgtype} ({type(exc).__name__})"
+                unusable[key] = unusable.get(key, 0) + 1
+                continue
+            try:
                 if topic == REFERENCE:
                     schedules.append((int(log_ns), read_schedule(msg)))
                     continue

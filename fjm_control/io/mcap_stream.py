@@ -28,7 +28,7 @@ MAX_RECORD = 1 << 34
 
 
 class McapStreamError(ValueError):
-    """A file that is not MCAP at all (no magic or no header)."""
+    """A file that is not MCAP at all (no magic at its start)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,8 +192,8 @@ def _read_chunk(scan: Scan, body: memoryview) -> None:
 
 
 def scan(path: str | pathlib.Path) -> Scan:
-    """Read ``path`` from its start (module docstring); :class:`McapStreamError` if it is not an
-    MCAP file. The read stops, keeping what came before, at a record cut short, a byte that
+    """Read ``path`` from its start (module docstring); :class:`McapStreamError` if it does not
+    start as an MCAP file. The read stops, keeping what came before, at a record cut short, a byte that
     starts no record, a chunk that does not decode, or the footer."""
     data = pathlib.Path(path).read_bytes()
     out = Scan(size=len(data))
@@ -222,8 +222,6 @@ def scan(path: str | pathlib.Path) -> Scan:
         out.stopped = f"record cut short at byte {cur.pos} of {len(data)}"
     except ValueError as exc:
         out.stopped = f"{exc} at byte {cur.pos}"
-    if not out.profile and out.stopped is None and out.complete_bytes == 8:
-        raise McapStreamError(f"{path}: no MCAP header")
     return out
 
 

@@ -174,12 +174,15 @@ def wait_for_acks(nodes: Sequence[Any]) -> bool:
     return ok
 
 
-def _quiet_or_late(nodes: Sequence[Node], lost_at: float) -> bool:
-    """Every node with ``commands_quiet()`` has no live command source, or :data:`LOST_GRACE_S`
-    has passed since ``lost_at`` (``time.monotonic`` s)."""
+def _quiet_or_late(nodes: Sequence[Node], lost_at: float) -> str | None:
+    """Why to stop now that the launcher is gone: every node with ``commands_quiet()`` has no
+    live command source, or :data:`LOST_GRACE_S` has passed since ``lost_at`` (``time.monotonic``
+    s); None to go on."""
+    if all(n.commands_quiet() for n in nodes if getattr(n, "commands_quiet", None) is not None):
+        return "command sources quiet"
     if time.monotonic() - lost_at >= LOST_GRACE_S:
-        return True
-    return all(n.commands_quiet() for n in nodes if getattr(n, "commands_quiet", None) is not None)
+        return f"commands still arriving {LOST_GRACE_S:g} s later"
+    return None
 
 
 def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool] | None = None,
@@ -201,8 +204,9 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
             executor.spin_once(timeout_sec=min(period, 0.01) if lost else period)
             if lost:
                 lost_at = lost_at if lost_at is not None else time.monotonic()
-                if _quiet_or_late(nodes, lost_at):
-                    nodes[0].get_logger().warning("launcher gone: stopping")
+                why = _quiet_or_late(nodes, lost_at)
+                if why is not None:
+                    nodes[0].get_logger().warning(f"launcher gone: stopping, {why}")
                     break
             if until is not None:
                 now = time.monotonic()

@@ -96,7 +96,7 @@ def analyse(run: BagRun, profile: str = "paper", step: int | None = None, sigmas
     ranking = rank_shapers(est.wn, est.zeta, est.wn_std, est.zeta_std, **kw)
     out = report_dict(est, model, ranking)
     out |= {"bag": str(run.path), "scheme": run.scheme, "profile": profile,
-            "command_delay_samples": delay, "sample_period_s": dt}
+            "command_delay_samples": delay, "sample_period_s": dt, "unusable": run.unusable}
     if model_error is not None:
         out["model_error"] = model_error
     return out, est, ranking
@@ -125,6 +125,8 @@ def text(out: dict) -> str:
                  f"{s['zeta_band'][1]:.4f}; recommended: {out['recommended']}")
     for n in m["notes"]:
         lines.append(f"note: {n}")
+    if out.get("unusable"):
+        lines.append("unusable messages (not used): " + ", ".join(f"{k} ({n})" for k, n in out["unusable"].items()))
     return "\n".join(lines)
 
 
