@@ -9,16 +9,20 @@ from fjm_control.core.reference import StepSchedule
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
 from fjm_control.io.bag import BagWriter, LATCHED_QOS_SPEC, LOOP_QOS_SPEC
 
+MALFORMED_KINDS = 5
+"""Malformed messages :func:`write_run` adds at each ``malformed_every``: a JointState named
+``x`` on each of four JointState topics, an odd-length schedule."""
 T0_NS = 1_765_000_000_123_456_789
 """An epoch-like start stamp, so float seconds in the schedule carry real-time magnitudes."""
 
 
 def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap",
               schedule: StepSchedule | None = None, skip: set[int] = frozenset(), commanded: int | None = None,
-              custom: dict[str, str] | None = None) -> StepSchedule:
+              custom: dict[str, str] | None = None, malformed_every: int | None = None) -> StepSchedule:
     """An offline closed-loop run written as the graph would publish it; returns the schedule used.
     ``commanded``: commands only for the first this many samples (the rest: control ended);
-    ``custom``: the bag's custom_data."""
+    ``custom``: the bag's custom_data; ``malformed_every``: every that many samples, one malformed
+    message on each topic (:data:`MALFORMED_KINDS`), as another participant's would be recorded."""
     n = len(run.t)
     sch = schedule if schedule is not None else StepSchedule((t0_ns * 1e-9,), (run.reference[0],))
     w = BagWriter(path, storage)
@@ -41,6 +45,10 @@ def write_run(path: pathlib.Path, run, t0_ns: int = T0_NS, storage: str = "mcap"
         w.write(CMD_PREFIX + "pd_flc", ns + 100_000, w.joint_state(ns, ["hub"], [], [], [run.u_pd[k]]))
         w.write(CMD_PREFIX + "nc_flc", ns + 110_000, w.joint_state(ns, ["hub"], [], [], [run.u_nc[k]]))
         w.write(VOLTAGE_CMD, ns + 200_000, w.joint_state(ns, ["hub"], [], [], [run.u_pd[k] + run.u_nc[k]]))
+        if malformed_every is not None and k % malformed_every == 0:
+            for topic in (JOINT_STATES, CMD_PREFIX + "pd_flc", VOLTAGE_CMD, REFERENCE_SHAPED):
+                w.write(topic, ns + 300_000, w.joint_state(ns, ["x"], [0.1], [], [0.1]))
+            w.write(REFERENCE, ns + 300_000, w.multi_array([0.0, 0.0, 1.0]))
         if k % 500 == 0:
             w.flush()
     w.close()

@@ -47,7 +47,8 @@ def _imports_ros(path: pathlib.Path) -> bool:
     return False
 
 
-SLOW_FIRST = ("test_identify_bags.py", "test_check_driver.py", "test_ros_graph.py", "test_faults.py")
+SLOW_FIRST = ("test_identify_bags.py", "test_check_driver.py", "test_ros_graph.py", "test_faults.py",
+              "test_run_survives.py", "test_stopping.py")
 """The longest files (minutes of lock-step and process runs), collected first, so that the two
 workers each start on one and the short files fill in after: the order of files only."""
 
@@ -87,13 +88,14 @@ def pytest_sessionfinish(session):
 
 @pytest.fixture(scope="session", autouse=True)
 def _fjm_logs(tmp_path_factory):
-    """The tools' run directories (``fjm_control/tools/logdirs.py``) of this process's tests go
-    under pytest's temporary directory, not into the user's ROS log directory."""
+    """The tools' run directories (``fjm_control/tools/logdirs.py``) and the ROS logs of this
+    process's tests go under pytest's temporary directory, not into the user's ROS log directory."""
     import os
 
     from fjm_control.tools.logdirs import ROOT_ENV
 
     os.environ[ROOT_ENV] = str(tmp_path_factory.mktemp("fjm_logs"))
+    os.environ["ROS_LOG_DIR"] = str(tmp_path_factory.mktemp("roslog"))
 
 
 @pytest.fixture

@@ -12,6 +12,8 @@ import subprocess
 import sys
 import time
 
+import psutil
+
 from fjm_control.ros import lifeline
 from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S
 from fjm_control.tools.logdirs import ROOT_ENV
@@ -134,6 +136,52 @@ def stop_processes(procs: dict[str, subprocess.Popen], grace: float = STOP_S) ->
                 p.wait()
             codes[n] = None
     return codes
+
+
+def wait_until(cond, timeout: float, what: str, log=None) -> None:
+    """Poll ``cond()`` until true or ``timeout`` s, then assert it (naming ``what``, with the tail
+    of ``log()`` if given)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if cond():
+            return
+        time.sleep(0.1)
+    assert cond(), f"{what} within {timeout:g} s" + (f"; log:\n{log()[-3000:]}" if log is not None else "")
+
+
+def logs_say_ready(logdir, names, suffix: str = ".log") -> bool:
+    """Each node of ``names`` has logged ``ready`` into ``<logdir>/<name><suffix>``."""
+    for n in names:
+        try:
+            if "ready" not in (logdir / f"{n}{suffix}").read_text():
+                return False
+        except OSError:
+            return False
+    return True
+
+
+def bag_grows(bag) -> bool:
+    """The bag's MCAP file holds flushed chunks (more than its start)."""
+    return any(f.stat().st_size > 20_000 for f in bag.glob("*.mcap"))
+
+
+def still_running(procs: list[psutil.Process], timeout: float) -> list[int]:
+    """The pids of ``procs`` still running (not zombies) once they are all gone or ``timeout`` s."""
+    end = time.monotonic() + timeout
+
+    def alive() -> list[int]:
+        out = []
+        for p in procs:
+            try:
+                if p.is_running() and p.status() != psutil.STATUS_ZOMBIE:
+                    out.append(p.pid)
+            except psutil.NoSuchProcess:
+                pass
+        return out
+
+    while alive() and time.monotonic() < end:
+        time.sleep(0.1)
+    return alive()
 
 
 class Probe:

@@ -54,7 +54,8 @@ def _prctl_pdeathsig(signum: int) -> bool:
     return libc.prctl(PR_SET_PDEATHSIG, ctypes.c_ulong(signum), 0, 0, 0) == 0
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists (any user's)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -81,7 +82,7 @@ def tie(signum: int = signal.SIGTERM, environ: dict[str, str] | None = None) -> 
         return UNTIED
     if os.getppid() == launcher:
         return TIED
-    if _alive(launcher):
+    if alive(launcher):
         _prctl_pdeathsig(0)
         return UNTIED
     return GONE

@@ -3,7 +3,9 @@
 Each mirrors ``fjm run --scheme X`` in real-time mode: the same nodes, the
 scheme's parameter file (or ``params_file:=``), the same overrides and fjm's Fast
 DDS profile (``config/fastdds.xml``, unless ``FASTDDS_DEFAULT_PROFILES_FILE`` is set),
-except that there is no recorder, so the plant waits for one reader fewer.
+except that there is no recorder, so the plant waits for one reader fewer. The nodes are tied to
+the ``ros2 launch`` process that reads the file (:mod:`fjm_control.ros.lifeline`): killed, it
+takes its graph with it.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import os
 
 from fjm_control.core.graph import SCHEME_NODES, sample_readers
+from fjm_control.ros import lifeline
 from fjm_control.tools.run import REALTIME_LEAD_S
 
 PACKAGE = "fjm_control"
@@ -34,7 +37,8 @@ def describe(scheme: str):
     params_file = LaunchConfiguration("params_file")
     extra = overrides(scheme)
     actions = [DeclareLaunchArgument("params_file", default_value=default,
-                                     description=f"ROS parameter file for the {scheme} nodes")]
+                                     description=f"ROS parameter file for the {scheme} nodes"),
+               SetEnvironmentVariable(lifeline.ENV, lifeline.child_env({})[lifeline.ENV])]
     if not os.environ.get("FASTDDS_DEFAULT_PROFILES_FILE"):
         profile = os.path.join(get_package_share_directory(PACKAGE), "config", "fastdds.xml")
         actions.append(SetEnvironmentVariable("FASTDDS_DEFAULT_PROFILES_FILE", profile))

@@ -17,6 +17,8 @@ import re
 import shutil
 from collections.abc import Iterator, Mapping
 
+from fjm_control.ros.lifeline import alive
+
 ROOT_ENV = "FJM_LOG_DIR"
 KEEP = 20
 """Directories of one kind kept under the root (the newest)."""
@@ -41,16 +43,6 @@ def log_root(environ: Mapping[str, str] | None = None) -> pathlib.Path:
     return ros_log_dir(env) / "fjm"
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def prune(root: pathlib.Path, kind: str, keep: int = KEEP) -> list[pathlib.Path]:
     """Remove all but the newest ``keep`` directories of ``kind`` under ``root``, never one whose
     process is alive (this one's included); the directories removed."""
@@ -62,7 +54,7 @@ def prune(root: pathlib.Path, kind: str, keep: int = KEEP) -> list[pathlib.Path]
     mine.sort()
     removed = []
     for _, path, pid in mine[:max(0, len(mine) - keep)]:
-        if pid != os.getpid() and not _alive(pid):
+        if pid != os.getpid() and not alive(pid):
             shutil.rmtree(path, ignore_errors=True)
             removed.append(path)
     return removed

@@ -262,3 +262,27 @@ def test_modes_at_reads_levels_at_given_frequencies(tmp_path, offline, capsys):
     assert report_main([str(tmp_path / "b"), "--modes-at", "fast"]) == 2
     assert "comma-separated" in capsys.readouterr().err
     assert math.isfinite(modes[0]["magnitude_db"])
+
+
+@pytest.mark.slow
+def test_report_and_identify_count_the_malformed_messages_of_a_bag_and_use_the_rest(tmp_path):
+    """A bag holding another participant's malformed messages on every topic (test/bags.py):
+    both tools give the metrics and the mode of the good ones, and name the malformed ones."""
+    from bags import MALFORMED_KINDS
+
+    from fjm_control.tools.identify import analyse as identify
+
+    run = simulate("pd_flc", duration=3.0)
+    clean, dirty = tmp_path / "clean", tmp_path / "dirty"
+    write_run(clean, run)
+    write_run(dirty, run, malformed_every=100)
+    got, want = read_bag(dirty), read_bag(clean)
+    assert sum(got.unusable.values()) == MALFORMED_KINDS * len(range(0, len(run.t), 100))
+    assert {k.split(":")[0] for k in got.unusable} == {JOINT_STATES, CMD_PREFIX + "pd_flc", VOLTAGE_CMD,
+                                                      "/fjm/reference_shaped", REFERENCE}
+    assert analyse(got)["steps"] == analyse(want)["steps"]
+    assert analyse(got)["unusable"] == got.unusable
+    out, est, _ = identify(got, "paper", None, 2.0, None)
+    ref, ref_est, _ = identify(want, "paper", None, 2.0, None)
+    assert out["unusable"] == got.unusable and ref["unusable"] == {}
+    assert (est.wn, est.zeta) == (ref_est.wn, ref_est.zeta)

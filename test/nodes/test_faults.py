@@ -560,7 +560,7 @@ def test_sigint_of_fjm_run_leaves_0v_and_nothing_behind(tmp_path):
                 proc.wait()
     text = (tmp_path / "fjm_run.log").read_text()
     assert run.returncode == 130, text
-    assert "interrupted; all nodes stopped" in text
+    assert "stopped by SIGINT; all nodes stopped" in text
     stray = [p.pid for p in nodes if p.is_running() and p.status() != psutil.STATUS_ZOMBIE]
     assert stray == [], stray
     joints = read_bag(bag).joints

@@ -130,3 +130,14 @@ def test_each_decision_says_which_command_it_applied_and_whether_it_latched_the_
 def test_the_hub_trip_message_names_the_angle_the_limit_and_the_reset_service():
     assert hub_trip_message(math.radians(91.25), 90.0) == \
         "hub at 91.2 deg beyond the 90 deg limit: 0 V until /fjm/reset is called"
+
+
+def test_the_command_stream_is_quiet_once_no_command_is_fresh():
+    dev = SimulatedDevice(SimulatedDeviceConfig("srv02"), 1e-3)
+    dev.open()
+    core = DriverCore(dev, Guard(10.0, 0.003, LIM))
+    assert core.commands_quiet(0.0)
+    core.command(2.0, 10.0, 5)
+    assert not core.commands_quiet(10.002) and core.commands_quiet(10.004)
+    core.idle()
+    assert core.commands_quiet(10.0)

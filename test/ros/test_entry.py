@@ -124,3 +124,26 @@ def test_a_node_that_does_not_stop_has_its_stacks_in_its_log_before_it_is_killed
     assert codes == {"hanging": -signal.SIGKILL}
     text = log.read_text()
     assert "stuck_in_shutdown" in text and "Current thread" in text, text
+
+
+def test_a_node_whose_launcher_died_before_it_started_stops_at_once(tmp_path):
+    """Its launcher named in the environment but gone (died between fork and exec): the entry
+    point finds its parent is not the launcher and the node ends cleanly, never built."""
+    from fjm_control.ros import lifeline
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True, check=True).stdout.strip()
+    (tmp_path / "never_built.py").write_text(textwrap.dedent("""
+        from fjm_control.ros.spin import run_node
+
+        def factory():
+            raise SystemExit("the node was built although its launcher was gone")
+
+        def main():
+            return run_node(factory, ["never_built"])
+    """))
+    env = env_for(new_domain(), tmp_path) | {lifeline.ENV: dead}
+    code = "import sys; from fjm_control.ros.entry import _entry; sys.exit(_entry('never_built:main', True)())"
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr

@@ -249,3 +249,42 @@ def test_wait_gone_ends_once_a_stopped_peer_has_left_the_graph_and_not_before(do
     # Past the 20 s lease: gone even if the goodbye was lost (listed as a ghost, at most).
     assert wait_gone(node, {"mixer", "absent"}, timeout=30.0)
     assert "watcher" in names_in_graph(node)
+
+
+def test_once_the_launcher_is_gone_a_node_stops_when_its_command_sources_are_quiet(ros):
+    """The plant's rule (``stops_last``): it goes on until its commands are quiet, then stops."""
+    from fjm_control.ros import entry
+
+    quiet_after = 5
+    node = make(ros, "plant", ticks=0)
+    node.create_timer(0.001, lambda: setattr(node, "ticks", node.ticks + 1))
+    node.commands_quiet = lambda: node.ticks >= quiet_after
+    exited = []
+    node.on_exit = lambda: exited.append(node.ticks)
+    spin_nodes(ros, [], lost=[entry.LAUNCHER_LOST])
+    assert exited and exited[0] >= quiet_after
+
+
+def test_once_the_launcher_is_gone_sources_that_never_go_quiet_are_waited_for_a_bounded_time(ros, monkeypatch):
+    from fjm_control.ros import spin
+
+    monkeypatch.setattr(spin, "LOST_GRACE_S", 0.05)
+    make(ros, "plant", commands_quiet=lambda: False)
+    spin_nodes(ros, [], lost=[1])
+    assert spin._quiet_or_late(ros, lost_at=0.0) == "commands still arriving 0.05 s later"
+    assert spin._quiet_or_late([make(ros, "other")], lost_at=1e18) == "command sources quiet"
+
+
+def test_each_node_writes_its_refused_input_as_it_exits(ros, tmp_path):
+    import json
+
+    from fjm_control.ros.spin import write_report
+
+    counted = make(ros, "counts", bad=type("Counter", (), {"counts": {"message layout": 3}})())
+    plain = make(ros, "plain")
+    write_report(counted, str(tmp_path))
+    write_report(plain, str(tmp_path))
+    write_report(plain, str(tmp_path / "missing"))
+    assert json.loads((tmp_path / "counts.json").read_text()) == {"bad_input": {"message layout": 3}}
+    assert json.loads((tmp_path / "plain.json").read_text()) == {"bad_input": {}}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["counts.json", "plain.json"]

@@ -249,3 +249,37 @@ def test_latency_and_jitter_are_reported_over_the_response_window_with_the_whole
     for junk in (b"not an npz", b"", b"PK\x03\x04 cut short"):
         path.write_bytes(junk)
         assert windowed_timing(unchanged, str(path), 0, 10**12, 1e-3) is unchanged
+
+
+def test_the_runs_refused_input_is_its_own_readers_and_every_nodes_exit_report(tmp_path):
+    from fjm_control.tools.run import Recording, bad_input
+
+    rec = Recording()
+    rec.refuse("/fjm/reference", "schedule layout")
+    rec.refuse("/fjm/reference", "schedule layout")
+    (tmp_path / "mixer.json").write_text('{"bad_input": {"pd_flc: message layout": 4}}')
+    (tmp_path / "pd_flc.json").write_text('{"bad_input": {}}')
+    (tmp_path / "torn.json").write_text('{"bad_in')
+    out = bad_input(rec, tmp_path)
+    assert out["fjm_run"] == {"/fjm/reference: schedule layout": 2}
+    assert out["mixer"] == {"pd_flc: message layout": 4} and out["pd_flc"] == {}
+    assert len(out["torn"]) == 1 and next(iter(out["torn"])).startswith("exit report unreadable")
+
+
+def test_the_bag_of_a_recorder_that_died_is_reindexed_and_summarised(tmp_path):
+    import shutil
+
+    from fjm_control.core.topics import JOINT_STATES
+    from fjm_control.io.bag import BagWriter
+    from fjm_control.tools.run import recover_bag
+
+    w = BagWriter(tmp_path / "live", chunk_s=0.1)
+    w.add_topic(JOINT_STATES, "sensor_msgs/msg/JointState")
+    for k in range(1000):
+        w.write(JOINT_STATES, k * 1_000_000, w.joint_state(k * 1_000_000, ["hub", "deflection"], [0, 0], [0, 0], [0, 0]))
+    shutil.copytree(tmp_path / "live", tmp_path / "crashed")
+    w.close()
+    out = recover_bag(tmp_path / "crashed", 1000, -9)
+    assert out["recorder_exit"] == -9 and out["reindex"]["per_topic"][JOINT_STATES] == out["joint_states_recorded"]
+    assert 800 < out["joint_states_recorded"] < 1000 and out["joint_states_missing"] == 1000 - out["joint_states_recorded"]
+    assert "error" in recover_bag(tmp_path / "nowhere", 1000, -9)

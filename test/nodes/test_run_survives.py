@@ -1,0 +1,165 @@
+"""No run or recording is lost: bad input on every topic the graph reads never ends a run, and
+the bag of a recorder killed mid-run is recovered.
+
+Every assertion is on process tables, exit codes, logs and the messages recorded; no test
+judges a wall-clock time.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import psutil
+import pytest
+from rosgraph import BIN, Probe, bag_grows, env_for, new_domain, wait_until
+
+from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, REFERENCE, REFERENCE_SHAPED, VOLTAGE_CMD
+
+START_S = 120.0
+"""s a graph gets to come up on a loaded machine (every node logs ``ready``, the bag grows)."""
+
+
+def _joint_state(node_clock, names, position=(), velocity=(), effort=()):
+    from sensor_msgs.msg import JointState
+
+    msg = JointState()
+    msg.header.stamp = node_clock.now().to_msg()
+    msg.name, msg.position, msg.velocity, msg.effort = list(names), list(position), list(velocity), list(effort)
+    return msg
+
+
+def _schedule(data):
+    from std_msgs.msg import Float64MultiArray
+
+    msg = Float64MultiArray()
+    msg.data = [float(x) for x in data]
+    return msg
+
+
+NAN = math.nan
+MALFORMED = {
+    JOINT_STATES: [dict(names=["hub"], position=[0.1]),
+                   dict(names=["hub", "deflection"], position=[NAN, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])],
+    REFERENCE_SHAPED: [dict(names=["x"], position=[0.1]), dict(names=["hub"], position=[NAN])],
+    CMD_PREFIX + "pd_flc": [dict(names=[], effort=[]), dict(names=["hub"], effort=[NAN])],
+    CMD_PREFIX + "nc_flc": [dict(names=[], effort=[]), dict(names=["hub"], effort=[NAN])],
+    VOLTAGE_CMD: [dict(names=[], effort=[]), dict(names=["hub"], effort=[NAN])],
+    REFERENCE: [[], [0.0, 0.0, 1.0], [0.0, NAN], [0.0, 1e9]],
+}
+"""Two kinds of malformed message per JointState topic the graph reads (a layout and a
+non-finite value) and the four malformed schedules (empty, odd length, NaN, out of range)."""
+READERS = {"pd_flc_flc": ("plant_sim", "reference", "pd_flc", "nc_flc", "mixer"),
+           "pd_flc_is": ("plant_sim", "reference", "zvdd_shaper", "pd_flc", "mixer")}
+"""The nodes of each scheme that read a topic :data:`MALFORMED` covers (the recorder records
+what is on the wire: it refuses only bytes it cannot decode)."""
+
+
+@pytest.mark.parametrize("scheme", sorted(READERS))
+def test_malformed_messages_on_every_topic_never_end_a_run(tmp_path, scheme):
+    """Another participant publishes :data:`MALFORMED` on every topic the graph reads, 20 times a
+    second, from before the run to its end: the run ends with its metrics and every reader's
+    refusals (``run.bad_input``), no applied voltage is non-finite, and ``fjm report`` reads the
+    bag, counting the malformed messages it holds as unusable (``fjm identify`` on such a bag:
+    test/tools/test_report.py)."""
+    from fjm_control.io.bag import read_bag
+    from fjm_control.ros.qos import LATCHED_QOS, PUBLISH_QOS
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    domain = new_domain()
+    env = env_for(domain, tmp_path)
+    bag = tmp_path / "bag"
+    probe = Probe(domain)
+    node = probe.node
+    pubs = {t: node.create_publisher(Float64MultiArray, t, LATCHED_QOS) if t == REFERENCE
+            else node.create_publisher(JointState, t, PUBLISH_QOS) for t in MALFORMED}
+    sent = {t: 0 for t in MALFORMED}
+
+    def publish() -> None:
+        for topic, kinds in MALFORMED.items():
+            for k in kinds:
+                msg = _schedule(k) if topic == REFERENCE else _joint_state(node.get_clock(), **k)
+                pubs[topic].publish(msg)
+                sent[topic] += 1
+
+    run = None
+    try:
+        run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", scheme, "--duration", "3", "--bag", str(bag),
+                                "--json"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        end = time.monotonic() + START_S + 120.0
+        next_at = 0.0
+        while run.poll() is None and time.monotonic() < end:
+            if time.monotonic() >= next_at:
+                publish()
+                next_at = time.monotonic() + 0.05
+            probe.executor.spin_once(timeout_sec=0.01)
+        stdout, stderr = run.communicate(timeout=60)
+    finally:
+        if run is not None and run.poll() is None:
+            run.kill()
+            run.wait()
+        probe.close()
+    assert run.returncode == 0, stderr[-3000:]
+    result = json.loads(stdout)
+    m = result["schemes"][scheme]
+    assert m["rise_time_s"] is not None and m["max_abs_deflection_deg"] is not None
+    bad = result["run"]["bad_input"]
+    mine = bad["fjm_run"]
+    assert any(k.startswith(JOINT_STATES + ":") for k in mine) and any(k.startswith(REFERENCE + ":") for k in mine)
+    assert {n: sum(bad.get(n, {}).values()) > 0 for n in READERS[scheme]} == {n: True for n in READERS[scheme]}, bad
+    assert min(sent.values()) >= 20
+    recorded = read_bag(bag)
+    assert np.isfinite(recorded.joints.values).all()
+    assert any(k.startswith(REFERENCE) for k in recorded.unusable), recorded.unusable
+    p = subprocess.run([str(BIN / "fjm"), "report", str(bag), "--json"], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads(p.stdout)["unusable"] == recorded.unusable
+
+
+def test_a_recorder_killed_mid_run_leaves_a_bag_that_is_recovered(tmp_path):
+    """``kill -9`` of the recorder during a lock-step run: the run goes on and ends with its
+    metrics; ``fjm run`` reindexes the bag (fjm_control/io/reindex.py), which then opens with
+    rosbags and the mcap library, keeps the control duration its recorder wrote into the file
+    at start, and holds the plant's samples from the first on without a gap (lock-step: sample
+    k is stamped k periods); the samples after the kill are missing."""
+    from mcap.reader import make_reader
+
+    from fjm_control.io.bag import read_bag
+
+    env = env_for(new_domain(), tmp_path)
+    bag = tmp_path / "bag"
+    run = subprocess.Popen([str(BIN / "fjm"), "run", "--scheme", "pd_flc", "--lockstep", "--duration", "8",
+                            "--bag", str(bag), "--json"], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    try:
+        wait_until(lambda: bag_grows(bag), START_S, "the bag growing")
+        recorder = [p for p in psutil.Process(run.pid).children() if p.name() == "recorder"]
+        assert len(recorder) == 1
+        os.kill(recorder[0].pid, signal.SIGKILL)
+        stdout, stderr = run.communicate(timeout=600)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 0, stderr[-3000:]
+    result = json.loads(stdout)
+    assert result["schemes"]["pd_flc"]["rise_time_s"] is not None
+    b = result["run"]["bag"]
+    assert b["recorder_exit"] == -signal.SIGKILL and "reindex" in b and "error" not in b, b
+    recovered = read_bag(bag)
+    st = recovered.joints.stamp_ns
+    n = len(st)
+    np.testing.assert_array_equal(st, np.arange(n, dtype=np.int64) * 1_000_000)
+    assert 0 < n < result["run"]["recorded"]
+    assert b["reindex"]["per_topic"][JOINT_STATES] == n == b["joint_states_recorded"]
+    assert recovered.control_duration == 8.0
+    with open(next(bag.glob("*.mcap")), "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages(topics=[JOINT_STATES])) == n
+    assert list(bag.glob("*.mcap.orig"))
