@@ -184,6 +184,8 @@ class DriverCore:
         self.device = device
         self.guard = guard
         self.held = 0.0
+        self.reported = 0.0
+        """V held over the period that ended at the newest sample (what it reports)"""
         self.theta = 0.0
         self._newest: Command | None = None
         self._hub_lock = threading.Lock()
@@ -199,9 +201,10 @@ class DriverCore:
         self._newest = (volts, now, stamp_ns)
 
     def commands_quiet(self, now: float) -> bool:
-        """At ``now`` (s), no command is fresh: the watchdog applies 0 V."""
+        """At ``now`` (s), no command is fresh (the watchdog applies 0 V) and the newest sample
+        reported 0 V held: the driver may stop with its last report at 0 V."""
         cmd = self._newest
-        return cmd is None or not self.guard.fresh(now - cmd[1])
+        return (cmd is None or not self.guard.fresh(now - cmd[1])) and self.reported == 0.0
 
     @property
     def newest(self) -> Command | None:
@@ -209,9 +212,11 @@ class DriverCore:
         return self._newest
 
     def sample(self) -> tuple[State, float]:
+        """The state read now and the voltage held over the period that ended (V)."""
         state = self.device.read()
         self.theta = state[0]
         self.stats["samples"] += 1
+        self.reported = self.held
         return state, self.held
 
     def actuate(self, now: float, report_stamp_ns: int | None = None) -> float:

@@ -16,9 +16,10 @@ class Executable:
     ``module`` holds its ``main()``; ``node_class`` names the Node subclass that
     ``composed`` can build in its own process (None: not composable);
     ``reads_samples``: it answers every plant sample; ``rt_priority``: its
-    SCHED_FIFO priority with ``fjm run --realtime``; ``stops_last``: it owns the sample clock and
-    the motor (the plant or a driver), so it stops after its command sources, leaving the
-    watchdog's 0 V applied (also when its launcher dies, :mod:`fjm_control.ros.lifeline`).
+    SCHED_FIFO priority with ``fjm run --realtime``; ``stops_last``: when its launcher dies
+    (:mod:`fjm_control.ros.lifeline`) it stops only once its sources are quiet: the plant or a
+    driver after its command sources, leaving the watchdog's 0 V applied, the recorder after every
+    stream it records, as ``fjm run`` orders a stop.
     """
 
     module: str
@@ -36,7 +37,7 @@ EXECUTABLES: dict[str, Executable] = {
     "pd_flc": Executable("fjm_control.nodes.pd_flc", "PDFLCNode", reads_samples=True),
     "nc_flc": Executable("fjm_control.nodes.nc_flc", "NCFLCNode", reads_samples=True),
     "mixer": Executable("fjm_control.nodes.mixer", "MixerNode"),
-    "recorder": Executable("fjm_control.nodes.recorder", rt_priority=40),
+    "recorder": Executable("fjm_control.nodes.recorder", rt_priority=40, stops_last=True),
     "composed": Executable("fjm_control.nodes.composed", rt_priority=60),
 }
 """Every node executable. The sample clock runs above the controllers, the recorder below them

@@ -17,14 +17,21 @@ import dataclasses
 import pathlib
 import struct
 import zlib
+from collections.abc import Callable
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 OP_METADATA, OP_DATA_END = 0x0C, 0x0F
-KNOWN_OPS = frozenset(range(0x01, 0x10))
-"""The opcodes of MCAP version 0; any other byte where a record starts is not MCAP data."""
+PRIVATE_OPS = 0x80
+"""Opcodes from here up are private to an application: readers skip them."""
 MAX_RECORD = 1 << 34
 """Bytes: a record longer than this is taken for garbage (rosbags closes its chunks at 1 MiB)."""
+
+
+def known_op(op: int) -> bool:
+    """An opcode of MCAP version 0 (0x01-0x0F) or a private one; any other byte where a record
+    starts is not MCAP data."""
+    return 0x01 <= op <= 0x0F or op >= PRIVATE_OPS
 
 
 class McapStreamError(ValueError):
@@ -61,13 +68,15 @@ class Message:
 
 @dataclasses.dataclass
 class Scan:
-    """Every complete record of one file, in file order."""
+    """Every complete record of one file, in file order (messages only when no ``on_message``
+    took them, :func:`scan`)."""
 
     profile: str = ""
     library: str = ""
     schemas: dict[int, Schema] = dataclasses.field(default_factory=dict)
     channels: dict[int, Channel] = dataclasses.field(default_factory=dict)
     messages: list[Message] = dataclasses.field(default_factory=list)
+    message_count: int = 0
     metadata: list[tuple[str, dict[str, str]]] = dataclasses.field(default_factory=list)
     complete_bytes: int = 0
     """Bytes from the file's start up to the end of the last complete record read."""
@@ -80,6 +89,8 @@ class Scan:
 
 
 class _Cursor:
+    """Little-endian fields of one record's bytes; EOFError past their end."""
+
     def __init__(self, data: bytes | memoryview) -> None:
         self.data = memoryview(data)
         self.pos = 0
@@ -116,7 +127,7 @@ class _Cursor:
         return len(self.data) - self.pos
 
 
-def _decompress(kind: str, data: bytes, size: int) -> bytes:
+def _decompress(kind: str, data: bytes) -> bytes:
     if kind == "":
         return data
     if kind == "zstd":
@@ -132,27 +143,18 @@ def _decompress(kind: str, data: bytes, size: int) -> bytes:
     raise ValueError(f"chunk compression {kind!r} is not supported")
 
 
-def _records(cur: _Cursor):
-    """(opcode, body) of each complete record of ``cur``; EOFError at an incomplete one."""
+def _inner_records(data: bytes):
+    """(opcode, body) of each record of a chunk's decompressed bytes; ValueError or EOFError at
+    one that is not whole."""
+    cur = _Cursor(data)
     while cur.left:
-        start = cur.pos
         op = cur.take(1)[0]
-        if op not in KNOWN_OPS:
-            cur.pos = start
+        if not known_op(op):
             raise ValueError(f"byte 0x{op:02x} where a record starts")
-        length = cur.u64()
-        if length > MAX_RECORD:
-            cur.pos = start
-            raise ValueError(f"record length {length}")
-        try:
-            body = cur.take(length)
-        except EOFError:
-            cur.pos = start
-            raise
-        yield op, body
+        yield op, cur.take(cur.u64())
 
 
-def _read_record(scan: Scan, op: int, body: memoryview, in_chunk: bool) -> None:
+def _read_record(scan: Scan, op: int, body: memoryview, in_chunk: bool, messages: list[Message]) -> None:
     c = _Cursor(body)
     if op == OP_SCHEMA:
         sid = c.u16()
@@ -164,7 +166,7 @@ def _read_record(scan: Scan, op: int, body: memoryview, in_chunk: bool) -> None:
         scan.channels[cid] = Channel(cid, sid, topic, enc, c.string_map())
     elif op == OP_MESSAGE:
         cid, seq, log_time, pub_time = c.u16(), c.u32(), c.u64(), c.u64()
-        scan.messages.append(Message(cid, seq, log_time, pub_time, bytes(c.take(c.left))))
+        messages.append(Message(cid, seq, log_time, pub_time, bytes(c.take(c.left))))
     elif op == OP_METADATA and not in_chunk:
         name = c.string()
         scan.metadata.append((name, c.string_map()))
@@ -172,57 +174,80 @@ def _read_record(scan: Scan, op: int, body: memoryview, in_chunk: bool) -> None:
         scan.profile, scan.library = c.string(), c.string()
 
 
-def _read_chunk(scan: Scan, body: memoryview) -> None:
-    """The records of a chunk, all or none (a ValueError or EOFError leaves ``scan`` as it was)."""
+def _read_chunk(scan: Scan, body: memoryview, messages: list[Message]) -> None:
+    """The records of a chunk into ``scan`` and ``messages``, all or none: any failure (bytes
+    that do not decompress or do not hold whole records) raises and leaves both as they were."""
     c = _Cursor(body)
     c.u64(), c.u64()
     size, crc = c.u64(), c.u32()
     kind = c.string()
-    raw = _decompress(kind, bytes(c.take(c.u64())), size)
+    data = bytes(c.take(c.u64()))
+    try:
+        raw = _decompress(kind, data)
+    except Exception as exc:
+        raise ValueError(f"{kind} chunk does not decompress: {type(exc).__name__}: {exc}") from None
     if len(raw) != size:
         raise ValueError(f"chunk of {len(raw)} bytes, {size} announced")
     if crc and zlib.crc32(raw) != crc:
         raise ValueError("chunk CRC mismatch")
-    part = Scan()
-    part.schemas, part.channels = dict(scan.schemas), dict(scan.channels)
-    for op, rec in _records(_Cursor(raw)):
-        _read_record(part, op, rec, in_chunk=True)
+    part = Scan(schemas=dict(scan.schemas), channels=dict(scan.channels))
+    found: list[Message] = []
+    for op, rec in _inner_records(raw):
+        _read_record(part, op, rec, True, found)
     scan.schemas, scan.channels = part.schemas, part.channels
-    scan.messages += part.messages
+    messages += found
 
 
-def scan(path: str | pathlib.Path) -> Scan:
+def scan(path: str | pathlib.Path, on_message: Callable[[Scan, Message], None] | None = None) -> Scan:
     """Read ``path`` from its start (module docstring); :class:`McapStreamError` if it does not
-    start as an MCAP file. The read stops, keeping what came before, at a record cut short, a byte that
-    starts no record, a chunk that does not decode, or the footer."""
-    data = pathlib.Path(path).read_bytes()
-    out = Scan(size=len(data))
-    if data[:8] != MAGIC:
-        raise McapStreamError(f"{path}: not an MCAP file (no magic at its start)")
-    cur = _Cursor(data)
-    cur.take(8)
-    out.complete_bytes = 8
-    records = _records(cur)
-    try:
-        for op, body in records:
-            if op == OP_FOOTER:
-                out.closed = data[cur.pos:cur.pos + 8] == MAGIC
-                out.complete_bytes = cur.pos
+    start as an MCAP file. The read stops, keeping what came before, at a record cut short, a byte
+    that starts no record, a chunk that does not decode, or the footer. Each message goes to
+    ``on_message(scan, message)`` as it is read (the channels and schemas read so far in
+    ``scan``), or else into ``Scan.messages``; a chunk's messages once the whole chunk is read.
+    The file is read one record at a time."""
+    path = pathlib.Path(path)
+    out = Scan(size=path.stat().st_size)
+    with open(path, "rb") as f:
+        if f.read(8) != MAGIC:
+            raise McapStreamError(f"{path}: not an MCAP file (no magic at its start)")
+        out.complete_bytes = 8
+        while True:
+            start = out.complete_bytes
+            head = f.read(9)
+            if not head:
                 return out
+            if not known_op(head[0]):
+                out.stopped = f"byte 0x{head[0]:02x} where a record starts at byte {start}"
+                return out
+            if len(head) < 9:
+                out.stopped = f"record cut short at byte {start} of {out.size}"
+                return out
+            op, length = head[0], struct.unpack("<Q", head[1:])[0]
+            if length > MAX_RECORD or start + 9 + length > out.size:
+                out.stopped = (f"record length {length} at byte {start}" if length > MAX_RECORD
+                               else f"record cut short at byte {start} of {out.size}")
+                return out
+            body = memoryview(f.read(length))
+            if op == OP_FOOTER:
+                out.closed = f.read(8) == MAGIC
+                out.complete_bytes = start + 9 + length
+                return out
+            found: list[Message] = []
             try:
                 if op == OP_CHUNK:
-                    _read_chunk(out, body)
-                else:
-                    _read_record(out, op, body, in_chunk=False)
+                    _read_chunk(out, body, found)
+                elif op < PRIVATE_OPS:
+                    _read_record(out, op, body, False, found)
             except (EOFError, ValueError, UnicodeDecodeError, struct.error) as exc:
-                out.stopped = f"unreadable record (opcode 0x{op:02x}) at byte {cur.pos - len(body) - 9}: {exc}"
+                out.stopped = f"unreadable record (opcode 0x{op:02x}) at byte {start}: {exc or 'cut short'}"
                 return out
-            out.complete_bytes = cur.pos
-    except EOFError:
-        out.stopped = f"record cut short at byte {cur.pos} of {len(data)}"
-    except ValueError as exc:
-        out.stopped = f"{exc} at byte {cur.pos}"
-    return out
+            out.complete_bytes = start + 9 + length
+            out.message_count += len(found)
+            if on_message is None:
+                out.messages += found
+            else:
+                for m in found:
+                    on_message(out, m)
 
 
 def _string_bytes(text: str) -> bytes:

@@ -32,7 +32,7 @@ from fjm_control.io.bag import CONTROL_DURATION_KEY, DISTROS, STORAGES, BagError
 from fjm_control.core.params import check, spec
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
 from fjm_control.ros.parameters import declare_config
-from fjm_control.ros.qos import LATCHED_QOS, RECORDER_QOS
+from fjm_control.ros.qos import RECORDER_QOS, SCHEDULE_READER_QOS
 from fjm_control.ros.spin import run_node
 
 
@@ -115,7 +115,7 @@ class RecorderNode(Node):
         self._last_at: dict[str, float] = {}
         """Last receipt (``time.monotonic`` s) per stamped topic heard."""
         for topic, msgtype in self.types.items():
-            cls, qos = (Float64MultiArray, LATCHED_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORDER_QOS)
+            cls, qos = (Float64MultiArray, SCHEDULE_READER_QOS) if msgtype == SCHEDULE_TYPE else (JointState, RECORDER_QOS)
             self.create_subscription(cls, topic, self._callback(topic), qos, raw=True)
         self.create_timer(c.flush_period, self.writer.flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"recorder: {c.storage} bag {self.path}, topics {', '.join(self.types)}")
@@ -149,6 +149,11 @@ class RecorderNode(Node):
                 if self.undecodable == 1 or self.undecodable % 1000 == 0:
                     self.get_logger().warning(f"recorder: {exc} ({self.undecodable} so far)")
         return cb
+
+    def sources_quiet(self) -> bool:
+        """Every stamped topic heard has been quiet for ``drain_quiet_s`` (its writer stopped)."""
+        now = time.monotonic()
+        return all(now - at > self.drain_quiet_s for at in self._last_at.values())
 
     def begin_drain(self) -> None:
         """Stopping: from now on, watch each topic for a message stamped after this moment."""

@@ -6,14 +6,14 @@ import happens to be, and inside some of the import machinery's callbacks
 Python only prints "Exception ignored" and carries on: the signal was lost and
 the node then ran until a second one (1 of 38 SIGINTs sent 1.0-1.4 s after the
 start of ``zvdd_shaper``). Each entry point here first installs a handler that
-only records SIGINT and SIGTERM, then imports the node module;
+only records SIGINT, SIGTERM, SIGHUP and :data:`LAUNCHER_LOST`, then imports the node module;
 :func:`fjm_control.ros.spin.run_nodes` stops at once if one was recorded.
 
 That still leaves the interpreter's own start-up and the import of this module,
 where a signal can end the process with a traceback or, inside the same import
 callbacks, be lost (seen once in 120 SIGINTs 0.05-0.15 s after the start of
 ``zvdd_shaper`` on Python 3.12 beside two busy loops). A launcher closes that
-window with :func:`stop_signals_held`: the child starts with SIGINT and SIGTERM
+window with :func:`stop_signals_held`: the child starts with SIGINT, SIGTERM and SIGHUP
 blocked, a signal sent meanwhile stays pending, and the entry point unblocks
 them once its handler is in place, which takes the pending one. ``fjm run``
 and ``fjm bench`` start every node so.
@@ -28,8 +28,8 @@ plant pinned to one CPU waited for ever in scipy's ``expm``, its caller spinning
 A node started by a launcher that asked for it (:mod:`fjm_control.ros.lifeline`) is tied to
 that launcher before anything else: SIGTERM when the launcher ends, however it ends, or
 :data:`LAUNCHER_LOST` for an executable that stops after its command sources
-(``Executable.stops_last``: the plant or driver), which then stops once its command stream has
-gone quiet (:func:`fjm_control.ros.spin.spin_nodes`). SIGHUP (a closed terminal, a dropped SSH
+(``Executable.stops_last``: the plant or driver, the recorder), which then stops once its
+sources have gone quiet (:func:`fjm_control.ros.spin.spin_nodes`). SIGHUP (a closed terminal, a dropped SSH
 session) stops a node as SIGTERM does.
 This module imports nothing but the standard library, the node table
 (:mod:`fjm_control.core.graph`, itself standard library only) and :mod:`fjm_control.ros.lifeline`.

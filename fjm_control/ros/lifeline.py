@@ -14,7 +14,8 @@ and is tied to nothing. An :data:`ENV` that names a live process other than the 
 inherited through a process that is not a launcher: it is dropped and ties nothing.
 
 ``python -m fjm_control.ros.lifeline CMD ...`` ties itself, then becomes ``CMD`` (``exec``; the
-request survives it): the form for a child that is not an fjm entry point.
+request survives it, unless ``CMD`` is set-user-ID, set-group-ID or has file capabilities): the
+form for a child that is not an fjm entry point.
 
 Standard library only.
 """
@@ -22,14 +23,16 @@ Standard library only.
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
+import pathlib
 import signal
 import sys
 from collections.abc import Mapping, Sequence
 
 ENV = "FJM_LAUNCHER_PID"
-"""The launcher's process id, in the environment of each child it ties to itself."""
+"""``<pid>:<start time>`` of the launcher (the start time in clock ticks since boot, field 22 of
+``/proc/<pid>/stat``, so that a reused pid is not taken for it), in the environment of each
+child it ties to itself."""
 PR_SET_PDEATHSIG = 1
 """``prctl`` option: the signal the calling process gets when its parent thread exits."""
 
@@ -38,10 +41,20 @@ TIED, UNTIED, GONE = "tied", "untied", "launcher gone"
 launcher had already ended (the caller stops at once)."""
 
 
+def start_time(pid: int) -> str | None:
+    """The start time of the live process ``pid`` (clock ticks since boot, as text); None when
+    there is none or it has exited (a zombie not yet reaped)."""
+    try:
+        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return None if fields[0] in ("Z", "X") else fields[19]
+
+
 def child_env(env: Mapping[str, str] | None = None) -> dict[str, str]:
     """``env`` (default: this process's environment) with :data:`ENV` naming this process."""
     out = dict(os.environ if env is None else env)
-    out[ENV] = str(os.getpid())
+    out[ENV] = f"{os.getpid()}:{start_time(os.getpid())}"
     return out
 
 
@@ -50,19 +63,13 @@ def _prctl_pdeathsig(signum: int) -> bool:
     system has no ``prctl`` (not Linux)."""
     if not sys.platform.startswith("linux"):
         return False
-    libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+    libc = ctypes.CDLL(None, use_errno=True)
     return libc.prctl(PR_SET_PDEATHSIG, ctypes.c_ulong(signum), 0, 0, 0) == 0
 
 
 def alive(pid: int) -> bool:
-    """Whether a process ``pid`` exists (any user's)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    """Whether a process ``pid`` exists and has not exited (a zombie has)."""
+    return start_time(pid) is not None
 
 
 def tie(signum: int = signal.SIGTERM, environ: dict[str, str] | None = None) -> str:
@@ -74,15 +81,16 @@ def tie(signum: int = signal.SIGTERM, environ: dict[str, str] | None = None) -> 
     text = environ.pop(ENV, None)
     if text is None:
         return UNTIED
+    pid, _, started = text.partition(":")
     try:
-        launcher = int(text)
+        launcher = int(pid)
     except ValueError:
         return UNTIED
-    if launcher <= 1 or not _prctl_pdeathsig(signum):
+    if launcher <= 1 or not started or not _prctl_pdeathsig(signum):
         return UNTIED
     if os.getppid() == launcher:
         return TIED
-    if alive(launcher):
+    if start_time(launcher) == started:
         _prctl_pdeathsig(0)
         return UNTIED
     return GONE

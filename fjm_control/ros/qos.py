@@ -71,6 +71,14 @@ LATCHED_QOS = QoSProfile(
 """Reference schedule: transient-local so a node started late still receives it; one message
 holds the whole schedule, so a reader never sees half of it."""
 
+SCHEDULE_READER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""The schedule as its readers take it: :data:`LATCHED_QOS` with ten messages kept, so that a
+burst of malformed schedules from another participant (refused, the schedule in force kept)
+cannot push the good one out of the reader before it is taken."""
+
 RECORDER_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=2000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,

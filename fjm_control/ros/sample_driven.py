@@ -17,7 +17,7 @@ from fjm_control.core.reference import StepSchedule
 from fjm_control.core.topics import JOINT_STATES, REFERENCE
 from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter
-from fjm_control.ros.qos import LATCHED_QOS, PUBLISH_QOS, loop_reader
+from fjm_control.ros.qos import PUBLISH_QOS, SCHEDULE_READER_QOS, loop_reader
 
 
 def take_waiting(sub: Any) -> Any:
@@ -79,7 +79,8 @@ class SampleDriven(Node):
     def subscribe_schedule(self) -> None:
         """Follow the latched step schedule on ``/fjm/reference`` into ``self.schedule``."""
         self.schedule: StepSchedule | None = None
-        self._schedule_sub = self.create_subscription(Float64MultiArray, REFERENCE, self.on_schedule, LATCHED_QOS)
+        self._schedule_sub = self.create_subscription(Float64MultiArray, REFERENCE, self.on_schedule,
+                                                      SCHEDULE_READER_QOS)
 
     def lacks_schedule(self) -> bool:
         """The node follows the schedule and has none yet."""

@@ -27,9 +27,10 @@ from fjm_control.ros import entry, lifeline, realtime
 from fjm_control.ros.parameters import warn_unknown_overrides
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-LOST_GRACE_S = 2.0
-"""s a node that stops after its command sources (``commands_quiet()``) waits for them to go quiet
-once its launcher is gone (:data:`fjm_control.ros.entry.LAUNCHER_LOST`), before it stops anyway."""
+LOST_GRACE_S = 5.0
+"""s a node that stops after its sources (``sources_quiet()``: the plant's commands, the
+recorder's topics) waits for them to go quiet once its launcher is gone
+(:data:`fjm_control.ros.entry.LAUNCHER_LOST`), before it stops anyway."""
 REPORT_ENV = "FJM_NODE_REPORTS"
 """A directory where each node writes ``<node name>.json`` as it exits: its counts of refused
 input by kind (``bad_input``). ``fjm run`` sets it and reports the counts with the run."""
@@ -175,13 +176,13 @@ def wait_for_acks(nodes: Sequence[Any]) -> bool:
 
 
 def _quiet_or_late(nodes: Sequence[Node], lost_at: float) -> str | None:
-    """Why to stop now that the launcher is gone: every node with ``commands_quiet()`` has no
-    live command source, or :data:`LOST_GRACE_S` has passed since ``lost_at`` (``time.monotonic``
-    s); None to go on."""
-    if all(n.commands_quiet() for n in nodes if getattr(n, "commands_quiet", None) is not None):
-        return "command sources quiet"
+    """Why to stop now that the launcher is gone: every node with ``sources_quiet()`` has no live
+    source, or :data:`LOST_GRACE_S` has passed since ``lost_at`` (``time.monotonic`` s); None to
+    go on."""
+    if all(n.sources_quiet() for n in nodes if getattr(n, "sources_quiet", None) is not None):
+        return "its sources quiet"
     if time.monotonic() - lost_at >= LOST_GRACE_S:
-        return f"commands still arriving {LOST_GRACE_S:g} s later"
+        return f"input still arriving {LOST_GRACE_S:g} s later"
     return None
 
 
@@ -189,7 +190,7 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
                period: float = 0.1, lost: list[int] | None = None) -> None:
     """Spin ``nodes`` on one executor in slices of at most ``period`` s until ``stop`` is not
     empty, a node is ``finished``, ``until()`` (asked at most every ``period`` s) is true, or
-    ``lost`` is not empty (the launcher is gone) and the nodes' command sources are quiet
+    ``lost`` is not empty (the launcher is gone) and the nodes' sources are quiet
     (:func:`_quiet_or_late`); then
     let the nodes that drain take in what is still arriving (:func:`drain`), call each node's
     ``on_exit``, wait for its readers to acknowledge what it published (:func:`wait_for_acks`),
@@ -232,9 +233,10 @@ def write_report(node: Node, directory: str) -> None:
     bad = getattr(node, "bad", None)
     try:
         path = os.path.join(directory, f"{node.get_name()}.json")
-        with open(path + ".tmp", "w") as f:
+        tmp = f"{path}.{os.getpid()}.tmp"
+        with open(tmp, "w") as f:
             json.dump({"bad_input": dict(bad.counts) if bad is not None else {}}, f)
-        os.replace(path + ".tmp", path)
+        os.replace(tmp, path)
     except (OSError, TypeError, ValueError) as exc:
         node.get_logger().warning(f"could not write the exit report into {directory}: {exc}")
 

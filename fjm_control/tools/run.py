@@ -100,14 +100,17 @@ def config_file(scheme: str, suffix: str = ".yaml") -> pathlib.Path:
 
 
 def command(node: str) -> list[str]:
-    """How to start ``node``: its entry point beside this interpreter, on PATH, or ``python -m``."""
+    """How to start ``node``: its console script beside this interpreter or on PATH, else its
+    entry point (:mod:`fjm_control.ros.entry`) run by this interpreter."""
     beside = pathlib.Path(sys.executable).parent / node
     if beside.exists():
         return [str(beside)]
     found = shutil.which(node)
     if found:
         return [found]
-    return [sys.executable, "-m", EXECUTABLES[node].module]
+    if node not in EXECUTABLES:
+        raise ValueError(f"unknown node executable {node!r}")
+    return [sys.executable, "-c", f"import sys; from fjm_control.ros.entry import {node}; sys.exit({node}())"]
 
 
 @dataclass(frozen=True)
@@ -335,7 +338,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     from fjm_control.core.cdr import decode_joint_state
     from fjm_control.core.messages import BadMessage, read_joint_sample, read_schedule, read_stamp
     from fjm_control.core.topics import JOINT_STATES, REFERENCE
-    from fjm_control.ros.qos import LATCHED_QOS, RUN_RECORDER_QOS
+    from fjm_control.ros.qos import RUN_RECORDER_QOS, SCHEDULE_READER_QOS
     from fjm_control.ros.spin import bounded_teardown, record_signals, spin_nodes, wait_gone
 
     rclpy.init(args=["fjm_run"])
@@ -359,7 +362,7 @@ def _record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
         return stop_when(rec) or time.monotonic() - start >= timeout
 
     node.create_subscription(JointState, JOINT_STATES, on_js, RUN_RECORDER_QOS, raw=True)
-    node.create_subscription(Float64MultiArray, REFERENCE, on_ref, LATCHED_QOS)
+    node.create_subscription(Float64MultiArray, REFERENCE, on_ref, SCHEDULE_READER_QOS)
     start = time.monotonic()
     interrupted: list[int] = []
     old = record_signals(interrupted, STOP_SIGNALS)
@@ -575,6 +578,8 @@ def run(spec: RunSpec, log=print, progress=None) -> dict:
     env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
     reports = logdir / "reports"
     reports.mkdir(exist_ok=True)
+    for stale in reports.glob("*.json"):
+        stale.unlink()
     env[REPORT_ENV] = str(reports)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
                                            "FASTDDS_DEFAULT_PROFILES_FILE") if k in env})
@@ -773,8 +778,10 @@ def recover_bag(bag: pathlib.Path, published: int | None, code: int) -> dict:
         if not (bag / "metadata.yaml").exists():
             out["reindex"] = reindex(bag).as_dict()
         out |= bag_summary(bag, published)
-    except (BagError, OSError) as exc:
+    except BagError as exc:
         out["error"] = str(exc)
+    except Exception as exc:
+        out["error"] = f"{type(exc).__name__}: {exc} (fjm reindex {bag} tries again)"
     return out
 
 

@@ -193,10 +193,10 @@ class DriverNode(LifecycleNode):
             return
         self.core.command(v, now)
 
-    def commands_quiet(self) -> bool:
-        """No command newer than ``command_timeout``: the watchdog applies 0 V (the graph's stop
-        when the launcher is gone, :func:`fjm_control.ros.spin.spin_nodes`)."""
-        return self.core.commands_quiet(time.monotonic())
+    def sources_quiet(self) -> bool:
+        """No command newer than ``command_timeout`` (or no device): the watchdog applies 0 V
+        (the graph's stop when the launcher is gone, :func:`fjm_control.ros.spin.spin_nodes`)."""
+        return self.core is None or self.core.commands_quiet(time.monotonic())
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.core is None:

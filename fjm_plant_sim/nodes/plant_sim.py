@@ -138,7 +138,7 @@ class PlantSimNode(Node):
         """The run is over: ``duration`` reached, the sample clock failed, or stopping."""
         return self.loop.finished
 
-    def commands_quiet(self) -> bool:
+    def sources_quiet(self) -> bool:
         """No command newer than ``command_timeout``: the watchdog applies 0 V (the graph's stop
         when the launcher is gone, :func:`fjm_control.ros.spin.spin_nodes`)."""
         return self.core.commands_quiet(time.monotonic())

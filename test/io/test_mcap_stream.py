@@ -118,6 +118,40 @@ def test_a_zero_filled_tail_stops_the_read_and_keeps_what_came_before(files, tmp
     assert len(s.messages) == len(_mine_bytes(files["open"], tmp_path / "whole.mcap")[2])
 
 
+def test_a_private_record_is_skipped_as_the_specification_says(files, tmp_path):
+    data = files["closed"]
+    header_end = 8 + 9 + int.from_bytes(data[9:17], "little")
+    private = bytes([0x80]) + (3).to_bytes(8, "little") + b"abc"
+    path = tmp_path / "f.mcap"
+    path.write_bytes(data[:header_end] + private + data[header_end:])
+    assert _mine(path) == _oracle(path.read_bytes())
+    assert scan(path).closed
+
+
+def test_a_file_with_zstd_chunks_streams_as_the_mcap_library_streams_it(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    w = Writer(tmp_path / "z", version=9, storage_plugin=StoragePlugin.MCAP)
+    w.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    w.open()
+    conn = w.add_connection(JOINT_STATES, "sensor_msgs/msg/JointState", typestore=store)
+    Msg, Header, Time = (store.types[t] for t in ("sensor_msgs/msg/JointState", "std_msgs/msg/Header",
+                                                  "builtin_interfaces/msg/Time"))
+    import numpy as np
+
+    for k in range(300):
+        m = Msg(header=Header(stamp=Time(sec=k, nanosec=0), frame_id=""), name=["hub"],
+                position=np.array([0.1 * k]), velocity=np.array([], dtype=float), effort=np.array([], dtype=float))
+        w.write(conn, k, store.serialize_cdr(m, conn.msgtype))
+    w.close()
+    path = tmp_path / "z" / "z.mcap"
+    mine = _mine(path)
+    assert mine == _oracle(path.read_bytes()) and len(mine[2]) == 300
+
+
 def test_a_file_that_is_not_mcap_is_refused(tmp_path):
     path = tmp_path / "f.mcap"
     path.write_bytes(b"not an mcap file at all")

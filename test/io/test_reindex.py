@@ -97,7 +97,7 @@ def test_an_unclosed_bag_reopens_with_its_messages_metadata_and_qos(tmp_path, st
            for t in meta["topics_with_message_count"]}
     assert qos[REFERENCE] == "transient_local" and qos[JOINT_STATES] == "volatile"
     for name, digest in originals.items():
-        kept = crashed / (name + ".orig") if not name.endswith("-journal") else crashed / name.replace(".db3", ".db3.orig")
+        kept = crashed / (name.replace(".db3", ".db3.orig") if ".db3" in name else name + ".orig")
         assert hashlib.sha256(kept.read_bytes()).hexdigest() == digest, name
 
 
@@ -127,6 +127,18 @@ def test_a_file_cut_inside_a_chunk_keeps_the_chunks_before_it(tmp_path):
     report = reindex(crashed)
     assert report.stopped and "cut short" in report.stopped[0]
     assert _log_times(crashed / "crashed.mcap") == whole[:report.messages]
+
+
+def test_a_bag_that_holds_a_backup_already_is_left_as_it_is(tmp_path):
+    w = _writer(tmp_path / "b")
+    _sample(w, 0, T0)
+    w.flush()
+    crashed = _crash_copy(tmp_path / "b", tmp_path / "crashed")
+    (crashed / "b.mcap.orig").write_bytes(b"an earlier original")
+    before = sorted((p.name, p.read_bytes()) for p in crashed.iterdir())
+    with pytest.raises(BagError, match="b.mcap.orig already"):
+        reindex(crashed)
+    assert sorted((p.name, p.read_bytes()) for p in crashed.iterdir()) == before
 
 
 def test_a_closed_bag_or_an_empty_directory_is_refused_with_the_reason(tmp_path):

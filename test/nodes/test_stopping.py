@@ -23,10 +23,11 @@ GRAPH = ("plant_sim", "reference", "pd_flc", "nc_flc", "mixer", "recorder")
 @pytest.mark.parametrize("how", ["SIGHUP", "SIGTERM", "SIGKILL"])
 def test_fjm_run_signalled_mid_run_leaves_no_process_and_a_closed_bag(tmp_path, how):
     """SIGHUP and SIGTERM stop the run in order (exit 128 + signal), the plant after its
-    command sources (the bag ends at 0 V); SIGKILL gives ``fjm run`` no say: each node has its
+    command sources, the recorder last; SIGKILL gives ``fjm run`` no say: each node has its
     launcher's death signal (fjm_control/ros/lifeline.py) and stops, the plant once its command
-    sources are quiet, the recorder closing its bag. Either way no process of the run is left
-    once the teardown bound has passed."""
+    sources are quiet and a sample has reported the watchdog's 0 V, the recorder once every
+    stream it records is quiet. Either way the bag is closed and ends at 0 V, and no process of
+    the run is left once the teardown bound has passed."""
     from fjm_control.io.bag import read_bag
 
     sig = getattr(signal, how)
@@ -51,12 +52,13 @@ def test_fjm_run_signalled_mid_run_leaves_no_process_and_a_closed_bag(tmp_path, 
     assert (bag / "metadata.yaml").exists(), (out / "logs" / "recorder.log").read_text()[-2000:]
     joints = read_bag(bag).joints
     assert len(joints) > 0
-    plant_log = (out / "logs" / "plant_sim.log").read_text()
     if sig == signal.SIGKILL:
-        assert "launcher gone: stopping" in plant_log, plant_log[-2000:]
+        for node in ("plant_sim", "recorder"):
+            log = (out / "logs" / f"{node}.log").read_text()
+            assert "launcher gone: stopping, its sources quiet" in log, log[-2000:]
     else:
         assert f"stopped by {how}; all nodes stopped, bag {bag} closed" in text()
-        assert joints.values[-1, 4] == 0.0, joints.values[-5:, 4]
+    assert joints.values[-1, 4] == 0.0, joints.values[-5:, 4]
 
 
 def test_the_bench_stall_part_killed_mid_part_leaves_no_process(tmp_path):
@@ -67,7 +69,8 @@ def test_the_bench_stall_part_killed_mid_part_leaves_no_process(tmp_path):
     env = env_for(new_domain(), tmp_path)
     (tmp_path / "tmp").mkdir()
     env["TMPDIR"] = str(tmp_path / "tmp")
-    code = ("from fjm_control.tools.stalls import StallSpec, measure; "
+    code = ("from fjm_control.ros import lifeline; lifeline.tie(); "
+            "from fjm_control.tools.stalls import StallSpec, measure; "
             "measure(StallSpec('udp', kills=1, startup_s=600.0))")
     bench = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)

@@ -132,12 +132,19 @@ def test_the_hub_trip_message_names_the_angle_the_limit_and_the_reset_service():
         "hub at 91.2 deg beyond the 90 deg limit: 0 V until /fjm/reset is called"
 
 
-def test_the_command_stream_is_quiet_once_no_command_is_fresh():
+def test_the_command_stream_is_quiet_once_no_command_is_fresh_and_a_sample_reported_0v():
     dev = SimulatedDevice(SimulatedDeviceConfig("srv02"), 1e-3)
     dev.open()
     core = DriverCore(dev, Guard(10.0, 0.003, LIM))
     assert core.commands_quiet(0.0)
     core.command(2.0, 10.0, 5)
-    assert not core.commands_quiet(10.002) and core.commands_quiet(10.004)
-    core.idle()
-    assert core.commands_quiet(10.0)
+    core.actuate(10.001)
+    core.sample()
+    assert core.reported == 2.0
+    assert not core.commands_quiet(10.002) and not core.commands_quiet(10.004)
+    core.actuate(10.004)
+    assert not core.commands_quiet(10.004)
+    core.sample()
+    assert core.reported == 0.0 and core.commands_quiet(10.004)
+    core.command(1.0, 10.005, 6)
+    assert not core.commands_quiet(10.006)

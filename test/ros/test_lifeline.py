@@ -40,11 +40,13 @@ def _gone(pid: int, timeout: float = GONE_S) -> bool:
 
 @pytest.mark.parametrize("case, want", [("unset", lifeline.UNTIED), ("parent", lifeline.TIED),
                                         ("dead", lifeline.GONE), ("live other", lifeline.UNTIED),
-                                        ("garbage", lifeline.UNTIED)])
+                                        ("garbage", lifeline.UNTIED), ("reused pid", lifeline.GONE)])
 def test_tie_tells_tied_untied_and_gone_apart(case, want):
     env = {k: v for k, v in os.environ.items() if k != lifeline.ENV}
-    value = {"unset": None, "parent": str(os.getpid()), "dead": str(_dead_pid()),
-             "live other": str(os.getppid()), "garbage": "12ab"}[case]
+    started = lifeline.start_time
+    value = {"unset": None, "parent": f"{os.getpid()}:{started(os.getpid())}",
+             "dead": f"{_dead_pid()}:1", "live other": f"{os.getppid()}:{started(os.getppid())}",
+             "garbage": "12ab", "reused pid": f"{os.getppid()}:1"}[case]
     if value is not None:
         env[lifeline.ENV] = value
     code = TIE + "; import os; print(os.environ.get('FJM_LAUNCHER_PID'))"
@@ -61,16 +63,32 @@ LAUNCHER = textwrap.dedent("""
 """)
 
 
-def _launch(cmd: list[str]) -> tuple[subprocess.Popen, int]:
-    launcher = subprocess.Popen([sys.executable, "-c", LAUNCHER, *cmd], stdout=subprocess.PIPE, text=True)
-    return launcher, int(launcher.stdout.readline())
+@pytest.fixture
+def launch():
+    """Start a launcher process that starts ``cmd`` tied to itself: (launcher, child pid); both
+    killed at the end of the test whatever happened."""
+    started: list[tuple[subprocess.Popen, int]] = []
+
+    def start(cmd: list[str]) -> tuple[subprocess.Popen, int]:
+        launcher = subprocess.Popen([sys.executable, "-c", LAUNCHER, *cmd], stdout=subprocess.PIPE, text=True)
+        started.append((launcher, int(launcher.stdout.readline())))
+        return started[-1]
+
+    yield start
+    for launcher, child in started:
+        for pid in (launcher.pid, child):
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        launcher.wait()
 
 
 @pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGTERM, signal.SIGHUP])
-def test_a_tied_child_ends_with_its_launcher(how, tmp_path):
+def test_a_tied_child_ends_with_its_launcher(how, tmp_path, launch):
     ready = tmp_path / "ready"
     child_code = TIE + f"; open({str(ready)!r}, 'w').close(); import time; time.sleep(600)"
-    launcher, child = _launch([sys.executable, "-c", child_code])
+    launcher, child = launch([sys.executable, "-c", child_code])
     end = time.monotonic() + GONE_S
     while not ready.exists() and time.monotonic() < end:
         time.sleep(0.02)
@@ -80,8 +98,8 @@ def test_a_tied_child_ends_with_its_launcher(how, tmp_path):
     assert _gone(child)
 
 
-def test_the_wrapper_ties_a_command_that_is_not_an_fjm_entry_point():
-    launcher, child = _launch(lifeline.wrap(["sleep", "600"]))
+def test_the_wrapper_ties_a_command_that_is_not_an_fjm_entry_point(launch):
+    launcher, child = launch(lifeline.wrap(["sleep", "600"]))
     end = time.monotonic() + GONE_S
     while psutil.Process(child).name() != "sleep" and time.monotonic() < end:
         time.sleep(0.02)
@@ -91,15 +109,23 @@ def test_the_wrapper_ties_a_command_that_is_not_an_fjm_entry_point():
     assert _gone(child)
 
 
-def test_a_launcher_that_died_before_the_child_tied_stops_the_child(tmp_path):
+@pytest.mark.parametrize("reaped", [True, False])
+def test_a_launcher_that_died_before_the_child_tied_stops_the_child(tmp_path, launch, reaped):
     """The child ties only after the launcher is dead (a launcher killed between fork and exec,
-    or during the child's start-up): it finds its parent is no longer the launcher."""
+    or during the child's start-up): it finds its parent is no longer the launcher, also while
+    the dead launcher is a zombie its own parent has not reaped yet."""
     go = tmp_path / "go"
     child_code = (f"import os, time\nwhile not os.path.exists({str(go)!r}): time.sleep(0.01)\n" + TIE)
     out = tmp_path / "out"
-    launcher, child = _launch(["sh", "-c", f'exec "$0" -c "$1" > {out}', sys.executable, child_code])
+    launcher, child = launch(["sh", "-c", f'exec "$0" -c "$1" > {out}', sys.executable, child_code])
     launcher.kill()
-    launcher.wait(timeout=60)
+    if reaped:
+        launcher.wait(timeout=60)
+    else:
+        end = time.monotonic() + GONE_S
+        while psutil.Process(launcher.pid).status() != psutil.STATUS_ZOMBIE and time.monotonic() < end:
+            time.sleep(0.01)
+        assert psutil.Process(launcher.pid).status() == psutil.STATUS_ZOMBIE
     go.touch()
     assert _gone(child)
     assert out.read_text().strip() == lifeline.GONE

@@ -251,14 +251,16 @@ def test_wait_gone_ends_once_a_stopped_peer_has_left_the_graph_and_not_before(do
     assert "watcher" in names_in_graph(node)
 
 
-def test_once_the_launcher_is_gone_a_node_stops_when_its_command_sources_are_quiet(ros):
-    """The plant's rule (``stops_last``): it goes on until its commands are quiet, then stops."""
-    from fjm_control.ros import entry
+def test_once_the_launcher_is_gone_a_node_stops_when_its_sources_are_quiet(ros, monkeypatch):
+    """The rule of the plant and the recorder (``stops_last``): it goes on until its sources are
+    quiet, then stops (the grace is out of reach here, so only quiet sources can end the loop)."""
+    from fjm_control.ros import entry, spin
 
+    monkeypatch.setattr(spin, "LOST_GRACE_S", 1e9)
     quiet_after = 5
     node = make(ros, "plant", ticks=0)
     node.create_timer(0.001, lambda: setattr(node, "ticks", node.ticks + 1))
-    node.commands_quiet = lambda: node.ticks >= quiet_after
+    node.sources_quiet = lambda: node.ticks >= quiet_after
     exited = []
     node.on_exit = lambda: exited.append(node.ticks)
     spin_nodes(ros, [], lost=[entry.LAUNCHER_LOST])
@@ -269,10 +271,13 @@ def test_once_the_launcher_is_gone_sources_that_never_go_quiet_are_waited_for_a_
     from fjm_control.ros import spin
 
     monkeypatch.setattr(spin, "LOST_GRACE_S", 0.05)
-    make(ros, "plant", commands_quiet=lambda: False)
+    exited = []
+    make(ros, "plant", sources_quiet=lambda: False, on_exit=lambda: exited.append(1))
     spin_nodes(ros, [], lost=[1])
-    assert spin._quiet_or_late(ros, lost_at=0.0) == "commands still arriving 0.05 s later"
-    assert spin._quiet_or_late([make(ros, "other")], lost_at=1e18) == "command sources quiet"
+    assert exited == [1]
+    assert spin._quiet_or_late(ros, lost_at=0.0) == "input still arriving 0.05 s later"
+    assert spin._quiet_or_late(ros, lost_at=1e18) is None
+    assert spin._quiet_or_late([make(ros, "other")], lost_at=1e18) == "its sources quiet"
 
 
 def test_each_node_writes_its_refused_input_as_it_exits(ros, tmp_path):
