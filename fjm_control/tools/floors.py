@@ -43,6 +43,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from fjm_control.core.cdr import HubWriter, decode_joint_state
+from fjm_control.core.messages import BadMessage
 from fjm_control.ros import lifeline
 from fjm_plant_sim.stats import jitter_us, percentiles as plant_percentiles
 
@@ -152,7 +153,11 @@ def ring_node_class():
 
         def on_return(self, data: bytes) -> None:
             now = time.monotonic_ns()
-            msg = decode_joint_state(data)
+            try:
+                msg = decode_joint_state(data)
+            except BadMessage:
+                self._mismatch += 1
+                return
             sent = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
             if len(msg.effort) != 1 or not 1 <= msg.effort[0] <= self._seq or msg.effort[0] % 1.0:
                 self._mismatch += 1
