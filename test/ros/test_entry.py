@@ -142,7 +142,7 @@ def test_a_node_whose_launcher_died_before_it_started_stops_at_once(tmp_path):
         def main():
             return run_node(factory, ["never_built"])
     """))
-    env = env_for(new_domain(), tmp_path) | {lifeline.ENV: dead}
+    env = env_for(new_domain(), tmp_path) | {lifeline.ENV: f"{dead}:1"}
     code = "import sys; from fjm_control.ros.entry import _entry; sys.exit(_entry('never_built:main', True)())"
     p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                        timeout=120)
