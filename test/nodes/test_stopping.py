@@ -15,8 +15,13 @@ import psutil
 import pytest
 from rosgraph import BIN, STOP_S, bag_grows, env_for, logs_say_ready, new_domain, still_running, wait_until
 
+from fjm_control.ros.spin import DRAIN_LIMIT_S, LOST_GRACE_S
+
 START_S = 120.0
 """s a graph gets to come up on a loaded machine (every node logs ``ready``, the bag grows)."""
+GONE_S = STOP_S + LOST_GRACE_S + DRAIN_LIMIT_S
+"""s the nodes of a launcher that died may take to stop: each waits up to ``LOST_GRACE_S`` for its
+sources, the recorder drains up to ``DRAIN_LIMIT_S``, then a teardown within ``STOP_S``."""
 GRAPH = ("plant_sim", "reference", "pd_flc", "nc_flc", "mixer", "recorder")
 
 
@@ -48,7 +53,7 @@ def test_fjm_run_signalled_mid_run_leaves_no_process_and_a_closed_bag(tmp_path, 
             run.kill()
             run.wait()
     assert run.returncode == (-sig if sig == signal.SIGKILL else 128 + sig), text()
-    assert still_running(nodes, STOP_S) == [], [p.name() for p in nodes if p.is_running()]
+    assert still_running(nodes, GONE_S) == [], [p.name() for p in nodes if p.is_running()]
     assert (bag / "metadata.yaml").exists(), (out / "logs" / "recorder.log").read_text()[-2000:]
     joints = read_bag(bag).joints
     assert len(joints) > 0
@@ -86,5 +91,5 @@ def test_the_bench_stall_part_killed_mid_part_leaves_no_process(tmp_path):
         if bench.poll() is None:
             bench.kill()
             bench.wait()
-    assert still_running(nodes, STOP_S) == [], [p.name() for p in nodes if p.is_running()]
+    assert still_running(nodes, GONE_S) == [], [p.name() for p in nodes if p.is_running()]
     assert list((tmp_path / "tmp").iterdir()) == []
