@@ -13,6 +13,8 @@ import time
 import psutil
 import pytest
 
+from rosgraph import still_running
+
 from fjm_control.ros import lifeline
 
 TIE = "from fjm_control.ros import lifeline; print(lifeline.tie(), flush=True)"
@@ -24,18 +26,6 @@ def _dead_pid() -> int:
     p = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True,
                        check=True)
     return int(p.stdout)
-
-
-def _gone(pid: int, timeout: float = GONE_S) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        try:
-            if psutil.Process(pid).status() == psutil.STATUS_ZOMBIE:
-                return True
-        except psutil.NoSuchProcess:
-            return True
-        time.sleep(0.05)
-    return False
 
 
 @pytest.mark.parametrize("case, want", [("unset", lifeline.UNTIED), ("parent", lifeline.TIED),
@@ -89,24 +79,26 @@ def test_a_tied_child_ends_with_its_launcher(how, tmp_path, launch):
     ready = tmp_path / "ready"
     child_code = TIE + f"; open({str(ready)!r}, 'w').close(); import time; time.sleep(600)"
     launcher, child = launch([sys.executable, "-c", child_code])
+    proc = psutil.Process(child)
     end = time.monotonic() + GONE_S
     while not ready.exists() and time.monotonic() < end:
         time.sleep(0.02)
     assert ready.exists()
     launcher.send_signal(how)
     launcher.wait(timeout=60)
-    assert _gone(child)
+    assert still_running([proc], GONE_S) == []
 
 
 def test_the_wrapper_ties_a_command_that_is_not_an_fjm_entry_point(launch):
     launcher, child = launch(lifeline.wrap(["sleep", "600"]))
+    proc = psutil.Process(child)
     end = time.monotonic() + GONE_S
-    while psutil.Process(child).name() != "sleep" and time.monotonic() < end:
+    while proc.name() != "sleep" and time.monotonic() < end:
         time.sleep(0.02)
-    assert psutil.Process(child).name() == "sleep"
+    assert proc.name() == "sleep"
     launcher.kill()
     launcher.wait(timeout=60)
-    assert _gone(child)
+    assert still_running([proc], GONE_S) == []
 
 
 @pytest.mark.parametrize("reaped", [True, False])
@@ -118,6 +110,7 @@ def test_a_launcher_that_died_before_the_child_tied_stops_the_child(tmp_path, la
     child_code = (f"import os, time\nwhile not os.path.exists({str(go)!r}): time.sleep(0.01)\n" + TIE)
     out = tmp_path / "out"
     launcher, child = launch(["sh", "-c", f'exec "$0" -c "$1" > {out}', sys.executable, child_code])
+    proc = psutil.Process(child)
     launcher.kill()
     if reaped:
         launcher.wait(timeout=60)
@@ -127,7 +120,7 @@ def test_a_launcher_that_died_before_the_child_tied_stops_the_child(tmp_path, la
             time.sleep(0.01)
         assert psutil.Process(launcher.pid).status() == psutil.STATUS_ZOMBIE
     go.touch()
-    assert _gone(child)
+    assert still_running([proc], GONE_S) == []
     assert out.read_text().strip() == lifeline.GONE
 
 
