@@ -52,7 +52,7 @@ SCHEME_NODES: dict[str, tuple[str, ...]] = {
 ``composed`` process they are built in this order, and a sample reaches their readers in it:
 ``pd_flc`` before ``nc_flc`` keeps the mixer's primary input first, at the cost of nc_flc's answer
 being summed one sample late ("held"). The other order had every nc_flc answer on time and the
-p99 latency 38-206 µs higher in 6 of 6 interleaved runs (docs/performance.md, "Session 17")."""
+p99 latency 38-206 µs higher in 6 of 6 interleaved runs (docs/performance.md, "Composed build order")."""
 
 SAMPLE_READERS = tuple(name for name, e in EXECUTABLES.items() if e.reads_samples)
 """Nodes that read every plant sample; with the reference node and the recorder, the plant

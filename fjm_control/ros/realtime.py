@@ -16,7 +16,7 @@ The CPU latency request (:data:`CPU_LATENCY_ENV`) is Linux PM QoS: while any pro
 latency exceeds it; at 0 an idle CPU polls instead of halting. Every hop of the loop wakes a
 thread, often on an idle CPU, and on a VM a halted vCPU is woken through the host: here a bare
 1 kHz sleeper's jitter p99 was 65-87 µs without the request and 15-17 µs with it, and a bare ring of
-three processes' latency p50 442-465 µs against 167-322 µs (docs/performance.md, "Session 17").
+three processes' latency p50 442-465 µs against 167-322 µs (docs/performance.md, "CPU latency request").
 The costs: idle CPUs spin while the process runs (power; on a VM, host CPU time), and on this VM
 a polling vCPU was taken away by the host for 3-8 ms now and then, which raised the loop's stale
 samples and maxima; so ``fjm run`` asks for it only with ``--cpu-latency``. The kernel drops the

@@ -207,8 +207,8 @@ VARIANTS: dict[str, dict] = {
 }
 """Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields).
 Each runs with ``fjm run``'s defaults but for its fields (SCHED_FIFO where permitted);
-``*_normal`` is the same at normal priority (``--no-realtime``, the default before session 15);
-``composed*_sync`` publishes synchronously (the default before session 16); ``*_cpu_latency`` holds
+``*_normal`` is the same at normal priority (``--no-realtime``); ``composed*_sync`` publishes
+synchronously (``--publication synchronous``); ``*_cpu_latency`` holds
 a 0 µs CPU latency request in every node, so idle CPUs poll (``--cpu-latency``)."""
 RATES_HZ = (1000.0, 2000.0, 5000.0)
 IDLE_READERS = (1, 2, 4)

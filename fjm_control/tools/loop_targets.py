@@ -148,8 +148,8 @@ def _busy_met(g: dict) -> bool:
 
 
 BEFORE = (("_normal", "normal priority"), ("_cpu_latency", "0 us CPU latency request"))
-"""The earlier settings and the alternatives a row prints beside its own: (variant suffix, what it
-is). ``_normal``: normal priority, the default before session 15; ``_cpu_latency``: every node
+"""The alternatives a row prints beside its own: (variant suffix, what it is). ``_normal``: normal
+priority (``--no-realtime``); ``_cpu_latency``: every node
 holds a 0 µs CPU latency request (``--cpu-latency``)."""
 
 

@@ -443,7 +443,7 @@ profile: then every node keeps the environment's (docs/hardware.md, section 6)."
 DEFAULT_TRANSPORT = "udp"
 """The transport of a run whose environment names no Fast DDS profile: over shared memory a
 ``kill -9`` of one node stalls the survivors' publishing, the plant's loop too, for up to 0.34 s;
-over UDP it did not, at the same loop latency (docs/performance.md, "Session 13")."""
+over UDP it did not, at the same loop latency (docs/performance.md, "Transport: UDP on loopback")."""
 PROFILE = "fastdds"
 """``config/fastdds.xml``: Fast DDS's transports with shorter discovery announcements and
 heartbeats; the nodes of ``fjm run --transport shm`` get it."""
@@ -485,7 +485,7 @@ def publication_choice(asked: str | None, composed: bool, environ: dict[str, str
     given, then a :data:`PUBLICATION_ENV` the caller set; by default a composed run publishes
     asynchronously (its loop's hops stay in the process, and the sends to other processes, the
     recorder and this one, leave the loop's thread: composed + recorder p99 0.57 against 0.76-0.86 ms,
-    docs/performance.md "Session 16") and separate processes synchronously (every hop crosses
+    docs/performance.md "Publication mode") and separate processes synchronously (every hop crosses
     processes, and the asynchronous thread's wake-up was a cost: p99 1.07-1.28 against 0.80-1.31 ms)."""
     if asked is not None:
         return asked, "--publication"
@@ -543,7 +543,7 @@ def cpu_latency_choice(asked: bool | None) -> tuple[bool, str]:
     ``--no-cpu-latency`` (``asked``), by default not. Idle CPUs then poll, which cut the hops here
     (a bare ring's median by a third to two thirds), but on this VM a polling vCPU was taken away
     by the host for 3-8 ms now and then: the stale samples and the maxima rose in the recorded
-    configurations (docs/performance.md, "Session 17"; :mod:`fjm_control.ros.realtime`)."""
+    configurations (docs/performance.md, "CPU latency request"; :mod:`fjm_control.ros.realtime`)."""
     if asked is None:
         return False, "default (off)"
     return asked, "--cpu-latency" if asked else "--no-cpu-latency"
