@@ -64,6 +64,10 @@ class Device(abc.ABC):
     def write(self, volts: float) -> float:
         """Hold ``volts`` until the next write; return the voltage actually applied (V)."""
 
+    def elapse(self, periods: int) -> None:
+        """``periods`` sample periods passed without a read (a tick that came late): a real
+        device's time goes on by itself, so nothing is done."""
+
     @abc.abstractmethod
     def close(self) -> None:
         """Set 0 V and release the hardware; safe to call more than once and after a failure."""

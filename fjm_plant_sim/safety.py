@@ -13,7 +13,7 @@ import math
 import threading
 from collections import deque
 
-from fjm_plant_sim.device import Device, State
+from fjm_plant_sim.device import Device, DeviceError, State
 
 RESET = "/fjm/reset"
 """The service (``std_srvs/Trigger``) that clears a hub-limit trip."""
@@ -212,8 +212,11 @@ class DriverCore:
         return self._newest
 
     def sample(self) -> tuple[State, float]:
-        """The state read now and the voltage held over the period that ended (V)."""
+        """The state read now and the voltage held over the period that ended (V); DeviceError for
+        a reading that is not finite (no sample is made of it)."""
         state = self.device.read()
+        if not all(-math.inf < v < math.inf for v in state):
+            raise DeviceError(f"non-finite reading {state}")
         self.theta = state[0]
         self.stats["samples"] += 1
         self.reported = self.held

@@ -9,6 +9,7 @@ from collections import deque
 
 import numpy as np
 
+from fjm_control.core.defaults import LATENCY_WARNING_S, MAX_COMMAND_AGE_S
 from fjm_control.core.params import spec
 
 STATS_WINDOW = 600_000
@@ -24,10 +25,9 @@ GAP_LOG = 100_000
 """The command gaps kept (the newest)."""
 
 
-LATENCY_WARNING = 0.0025
-"""s: half the smallest delay margin of the paper's schemes at 1 kHz (5 ms, PD-FLC-FLC;
-:mod:`fjm_control.offline.delay_margin`), the default threshold of the latency warning of
-``plant_sim`` and ``fjm_driver``; ``fjm run`` sets half its own scheme's margin."""
+LATENCY_WARNING = LATENCY_WARNING_S
+"""s: the default threshold of the latency warning of ``plant_sim`` and ``fjm_driver``
+(:data:`fjm_control.core.defaults.LATENCY_WARNING_S`); ``fjm run`` sets half its own scheme's margin."""
 
 
 def latency_warning_spec() -> Any:
@@ -38,9 +38,9 @@ def latency_warning_spec() -> Any:
                     "1 kHz (fjm reproduce)")
 
 
-MAX_COMMAND_AGE = 0.004
-"""s: the default ``max_command_age`` of ``plant_sim`` and ``fjm_driver``, below the smallest
-delay margin of the paper's schemes at 1 kHz (5 ms, PD-FLC-FLC)."""
+MAX_COMMAND_AGE = MAX_COMMAND_AGE_S
+"""s: the default ``max_command_age`` of ``plant_sim`` and ``fjm_driver``
+(:data:`fjm_control.core.defaults.MAX_COMMAND_AGE_S`)."""
 
 STALE = "stale answer"
 """The bad-input kind of a command dropped by ``max_command_age``."""

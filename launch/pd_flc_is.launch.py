@@ -3,10 +3,10 @@
     ros2 launch fjm_control pd_flc_is.launch.py [params_file:=/path/to/params.yaml]
 
 Needs a ROS 2 installation with ``launch`` and ``launch_ros`` (not on PyPI: use ``fjm run`` there);
-the nodes and overrides are those of ``fjm_control.tools.launching.describe``.
+the nodes, their settings and their environment are those of ``fjm run`` (``fjm_control.deploy.launching``).
 """
 
-from fjm_control.tools.launching import describe
+from fjm_control.deploy.launching import describe
 
 
 def generate_launch_description():

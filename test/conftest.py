@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from fjm_control.tools.shm import clean_shm, shm_entries
+from fjm_control.deploy.shm import clean_shm, shm_entries
 
 if TYPE_CHECKING:
     from fjm_control.offline.free_oscillation import ModeEstimate
@@ -88,11 +88,11 @@ def pytest_sessionfinish(session):
 
 @pytest.fixture(scope="session", autouse=True)
 def _fjm_logs(tmp_path_factory):
-    """The tools' run directories (``fjm_control/tools/logdirs.py``) and the ROS logs of this
+    """The tools' run directories (``fjm_control/deploy/logdirs.py``) and the ROS logs of this
     process's tests go under pytest's temporary directory, not into the user's ROS log directory."""
     import os
 
-    from fjm_control.tools.logdirs import ROOT_ENV
+    from fjm_control.deploy.logdirs import ROOT_ENV
 
     os.environ[ROOT_ENV] = str(tmp_path_factory.mktemp("fjm_logs"))
     os.environ["ROS_LOG_DIR"] = str(tmp_path_factory.mktemp("roslog"))

@@ -22,7 +22,7 @@ HANG_S = 30.0
 
 def main(n: int, deadline: float) -> int:
     faulthandler.dump_traceback_later(max(1.0, deadline - time.monotonic() + HANG_S), exit=True)
-    from fjm_control.tools.run import ros_env
+    from fjm_control.deploy.environment import ros_env
 
     os.environ.update({k: v for k, v in ros_env("udp").items()
                        if k in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")})

@@ -16,9 +16,10 @@ import psutil
 
 from fjm_control.ros import lifeline
 from fjm_control.ros.spin import TEARDOWN_CUT, TEARDOWN_S
-from fjm_control.tools.logdirs import ROOT_ENV
-from fjm_control.tools.run import UDP_PROFILE, config_file
-from fjm_control.tools.stacks import save_native_stacks
+from fjm_control.deploy.logdirs import ROOT_ENV
+from fjm_control.deploy.environment import UDP_PROFILE
+from fjm_control.deploy.files import config_file
+from fjm_control.deploy.stacks import save_native_stacks
 
 TEST_DISCOVERY = "SYSTEM_DEFAULT"
 """``ROS_AUTOMATIC_DISCOVERY_RANGE`` of the tests' processes: with :data:`UDP_PROFILE` (below)
@@ -86,7 +87,7 @@ def env_for(domain: int, tmp: pathlib.Path) -> dict[str, str]:
 
 def udp_env(env: dict[str, str]) -> dict[str, str]:
     """``env`` with ``fjm run --transport udp``'s Fast DDS settings: UDP on loopback alone."""
-    from fjm_control.tools.run import ros_env
+    from fjm_control.deploy.environment import ros_env
 
     udp = ros_env("udp")
     return env | {k: udp[k] for k in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
@@ -118,7 +119,7 @@ def processes(env: dict[str, str], tmp: pathlib.Path, *nodes: tuple[str, list[st
 
 def stop_processes(procs: dict[str, subprocess.Popen], grace: float = STOP_S) -> dict[str, int | None]:
     """SIGINT each live process in turn and wait ``grace`` s for it before the next (as ``fjm
-    run`` does, see :func:`fjm_control.tools.run.stop_all`); exit codes (None: had to be killed,
+    run`` does, see :func:`fjm_control.deploy.processes.stop_all`); exit codes (None: had to be killed,
     by SIGABRT first, so that ``PYTHONFAULTHANDLER`` writes its stacks to its log)."""
     codes: dict[str, int | None] = {}
     for n, p in procs.items():

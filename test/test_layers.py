@@ -16,11 +16,12 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 LAYERS = (
     ("core", ("fjm_control.core",)),
     ("plant", ("fjm_plant_sim.model", "fjm_plant_sim.safety", "fjm_plant_sim.device", "fjm_plant_sim.clock",
-               "fjm_plant_sim.stats")),
+               "fjm_plant_sim.stats", "fjm_plant_sim.rig")),
     ("offline", ("fjm_control.offline",)),
     ("io", ("fjm_control.io",)),
     ("ros", ("fjm_control.ros",)),
     ("nodes", ("fjm_control.nodes", "fjm_plant_sim.nodes")),
+    ("deploy", ("fjm_control.deploy",)),
     ("tools", ("fjm_control.tools",)),
 )
 """Layers from the bottom up, each a set of module prefixes."""

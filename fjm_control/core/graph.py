@@ -1,7 +1,8 @@
-"""The node graph as data: every executable of the package and the nodes of each scheme.
+"""The node graph as data: every executable of the package.
 
 The one table behind the console scripts (``setup.py``, :mod:`fjm_control.ros.entry`),
-``fjm run``, the ``composed`` process and the launch files. Standard library only:
+``fjm run``, the ``composed`` process and the launch files; the nodes of each scheme are its
+record's (:mod:`fjm_control.core.schemes`). Standard library only:
 ``setup.py`` reads this file before the package is installed (so no
 ``from __future__ import annotations``: dataclasses then need the module in ``sys.modules``).
 """
@@ -43,17 +44,6 @@ EXECUTABLES: dict[str, Executable] = {
 """Every node executable. The sample clock runs above the controllers, the recorder below them
 (it must keep up, not preempt the loop)."""
 
-SCHEME_NODES: dict[str, tuple[str, ...]] = {
-    "pd_flc": ("plant_sim", "reference", "pd_flc", "mixer"),
-    "pd_flc_flc": ("plant_sim", "reference", "pd_flc", "nc_flc", "mixer"),
-    "pd_flc_is": ("plant_sim", "reference", "zvdd_shaper", "pd_flc", "mixer"),
-}
-"""The nodes of each control scheme, one process each (or one ``composed`` process). In a
-``composed`` process they are built in this order, and a sample reaches their readers in it:
-``pd_flc`` before ``nc_flc`` keeps the mixer's primary input first, at the cost of nc_flc's answer
-being summed one sample late ("held"). The other order had every nc_flc answer on time and the
-p99 latency 38-206 µs higher in 6 of 6 interleaved runs (docs/performance.md, "Composed build order")."""
-
 SAMPLE_READERS = tuple(name for name, e in EXECUTABLES.items() if e.reads_samples)
 """Nodes that read every plant sample; with the reference node and the recorder, the plant
 waits for all of them before its first sample."""
@@ -61,7 +51,3 @@ waits for all of them before its first sample."""
 COMPOSABLE = {name: e for name, e in EXECUTABLES.items() if e.node_class is not None}
 """The executables whose node ``composed`` can build."""
 
-
-def sample_readers(scheme: str) -> int:
-    """How many nodes of ``scheme`` read every plant sample."""
-    return sum(1 for n in SCHEME_NODES[scheme] if n in SAMPLE_READERS)

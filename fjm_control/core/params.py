@@ -54,6 +54,12 @@ def specs(cls_or_obj: Any) -> dict[str, Spec]:
     }
 
 
+def declared_names(*configs: Any, prefix: str = "") -> frozenset[str]:
+    """The parameter names a node declares from ``configs`` (classes or instances): every
+    spec'd field that is not nullable, with ``prefix``."""
+    return frozenset(prefix + n for c in configs for n, s in specs(c).items() if not s.nullable)
+
+
 def check_value(owner: str, name: str, s: Spec, value: Any) -> None:
     """Raise ``ValueError`` naming ``owner.name`` and its range if ``value`` is outside it."""
     where = f"{owner}.{name}" if owner else name

@@ -17,12 +17,14 @@ the last.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import pathlib
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from fjm_control.core import schemes
 from fjm_control.core.messages import read_command, read_joint_sample, read_reference, read_schedule, read_stamp
 from fjm_control.core.reference import StepSchedule
 from fjm_control.offline.steps import Step, control_end, schedule_steps
@@ -41,6 +43,10 @@ closest the library offers is 8, which humble's reader also accepts)."""
 CONTROL_DURATION_KEY = "fjm.control_duration_s"
 """``custom_data`` key of a bag recorded by ``fjm run``: seconds of control after the first step
 (:func:`fjm_control.offline.steps.control_end`)."""
+SCHEME_KEY = "fjm.scheme"
+"""``custom_data`` key: the scheme the bag's run ran (:mod:`fjm_control.core.schemes`)."""
+SETTINGS_KEY = "fjm.settings"
+"""``custom_data`` key: the run's settings as JSON (rate, plant, lock-step, margins, transport, ...)."""
 RECORDING_RECORD = "fjm.recording"
 """Name of the metadata written into the storage file itself when recording starts, so that a bag
 whose recorder died keeps it (:mod:`fjm_control.io.reindex`): ``bag_version``, ``distro``, and
@@ -316,12 +322,26 @@ class BagRun:
 
     @property
     def scheme(self) -> str:
-        """The control scheme, from the topics present."""
-        if "nc_flc" in self.commands and len(self.commands["nc_flc"]):
-            return "pd_flc_flc"
-        if len(self.shaped):
-            return "pd_flc_is"
-        return "pd_flc"
+        """The control scheme: the one the recorder wrote (:data:`SCHEME_KEY`), else the registered
+        scheme that sums the controllers whose commands are present, shaped as the bag's reference
+        is if one such exists, else the first scheme."""
+        named = self.custom.get(SCHEME_KEY)
+        if named:
+            return named
+        present = ({c for c, series in self.commands.items() if len(series)} & set(schemes.CONTROLLERS)) | {"pd_flc"}
+        shaped = bool(len(self.shaped))
+        found = schemes.find(present, shaped) or schemes.find(present, not shaped)
+        return found.name if found is not None else schemes.names()[0]
+
+    @property
+    def settings(self) -> dict[str, Any]:
+        """The run's settings as the recorder wrote them (:data:`SETTINGS_KEY`; empty if none or
+        unreadable)."""
+        try:
+            out = json.loads(self.custom.get(SETTINGS_KEY, "{}"))
+        except ValueError:
+            return {}
+        return out if isinstance(out, dict) else {}
 
 
 def read_bag(path: str | pathlib.Path, distro: str = "kilted") -> BagRun:

@@ -15,7 +15,8 @@ import importlib
 import sys
 from typing import Any
 
-from fjm_control.core.graph import COMPOSABLE, SCHEME_NODES
+from fjm_control.core import schemes
+from fjm_control.core.graph import COMPOSABLE
 from fjm_control.ros.spin import run_nodes
 
 
@@ -30,11 +31,11 @@ def main(argv: list[str] | None = None) -> int:
     ros_args = args[args.index("--ros-args"):] if "--ros-args" in args else []
     own = args[1:len(args) - len(ros_args)]
     ap = argparse.ArgumentParser(prog="composed", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--scheme", choices=tuple(SCHEME_NODES), default="pd_flc_flc")
+    ap.add_argument("--scheme", choices=schemes.names(), default=schemes.DEFAULT)
     ap.add_argument("--nodes", default=None,
                     help="comma-separated subset of the scheme's nodes (default: all of them)")
     a = ap.parse_args(own)
-    names = list(SCHEME_NODES[a.scheme]) if a.nodes is None else [n for n in a.nodes.split(",") if n]
+    names = list(schemes.get(a.scheme).nodes) if a.nodes is None else [n for n in a.nodes.split(",") if n]
     unknown = [n for n in names if n not in COMPOSABLE]
     if unknown or not names:
         print(f"composed: unknown nodes {unknown}; known: {', '.join(COMPOSABLE)}", file=sys.stderr)

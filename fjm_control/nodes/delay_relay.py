@@ -21,12 +21,13 @@ from sensor_msgs.msg import JointState
 from fjm_control.core.topics import VOLTAGE_CMD
 from fjm_control.ros.qos import LOOP_QOS, PUBLISH_QOS
 from fjm_control.ros.spin import run_node
+from fjm_control.ros.protocol import FjmNode
 
 DELAYED = "/fjm/voltage_cmd_delayed"
 """Where the held commands go."""
 
 
-class DelayRelayNode(Node):
+class DelayRelayNode(Node, FjmNode):
     """Passes each command on ``delay`` s (from argv) after it arrived."""
 
     def __init__(self) -> None:

@@ -11,9 +11,10 @@ from sensor_msgs.msg import JointState
 from fjm_control.core.topics import JOINT_STATES
 from fjm_control.ros.qos import LOOP_QOS
 from fjm_control.ros.spin import run_node
+from fjm_control.ros.protocol import FjmNode
 
 
-class IdleReaderNode(Node):
+class IdleReaderNode(Node, FjmNode):
     """Takes in every joint state and does nothing with it."""
 
     def __init__(self) -> None:

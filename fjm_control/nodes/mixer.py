@@ -24,6 +24,7 @@ from sensor_msgs.msg import JointState
 
 from fjm_control.core.cdr import HubWriter, decode_joint_state
 from fjm_control.core.mixer import Mixer, MixerConfig
+from fjm_control.core.params import declared_names
 from fjm_control.core.messages import BadMessage, check_lead, read_command, read_stamp
 from fjm_control.core.topics import CMD_PREFIX, VOLTAGE_CMD
 from fjm_control.ros.hop_trace import HopTrace
@@ -31,11 +32,17 @@ from fjm_control.ros.messages import BadInputCounter
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
+from fjm_control.ros.protocol import FjmNode
 
 INPUT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 
-class MixerNode(Node):
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares."""
+    return declared_names(MixerConfig) | {"inputs", "stats_file"}
+
+
+class MixerNode(Node, FjmNode):
     def __init__(self) -> None:
         super().__init__("mixer")
         c = declare_config(self, MixerConfig())

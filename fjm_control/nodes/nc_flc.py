@@ -13,7 +13,8 @@ import dataclasses
 
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED
 from fjm_control.core.controllers import NCFLC
-from fjm_control.core.params import check, spec, specs
+from fjm_control.core.defaults import rate_spec
+from fjm_control.core.params import check, declared_names, specs
 from fjm_control.core.topics import CMD_PREFIX
 from fjm_control.ros.parameters import declare_config, live_retune
 from fjm_control.ros.sample_driven import SampleDriven
@@ -24,11 +25,15 @@ from fjm_control.ros.spin import run_node
 class NCFLCNodeConfig:
     """Wiring of the ``nc_flc`` node (the controller's own parameters are NCFLCConfig)."""
 
-    rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True,
-                          doc="nominal sample rate (dt of the first sample)")
+    rate_hz: float = rate_spec("nominal sample rate (dt of the first sample)")
 
     def __post_init__(self) -> None:
         check(self)
+
+
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares."""
+    return declared_names(NCFLCNodeConfig, NC_FLC_CALIBRATED)
 
 
 class NCFLCNode(SampleDriven):

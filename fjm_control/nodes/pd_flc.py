@@ -20,8 +20,9 @@ import dataclasses
 from sensor_msgs.msg import JointState
 
 from fjm_control.core.cdr import decode_joint_state
+from fjm_control.core.defaults import rate_spec
 from fjm_control.core.controllers import PDFLC, PDFLCConfig
-from fjm_control.core.params import check, spec, specs
+from fjm_control.core.params import check, declared_names, spec, specs
 from fjm_control.core.messages import BadMessage, check_lead, read_reference, read_stamp
 from fjm_control.core.topics import CMD_PREFIX, REFERENCE_SHAPED
 from fjm_control.ros.parameters import declare_config, live_retune
@@ -36,14 +37,18 @@ class PDFLCNodeConfig:
 
     use_shaped_reference: bool = spec(False, choices=(False, True), read_only=True,
                                       doc="follow /fjm/reference_shaped instead of /fjm/reference")
-    rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True,
-                          doc="nominal sample rate (dt of the first sample)")
+    rate_hz: float = rate_spec("nominal sample rate (dt of the first sample)")
     wait_for_shaped: bool = spec(False, choices=(False, True), read_only=True,
                                  doc="shaped reference: wait for each sample's own value (lock-step) "
                                      "instead of using the newest one")
 
     def __post_init__(self) -> None:
         check(self)
+
+
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares."""
+    return declared_names(PDFLCNodeConfig, PDFLCConfig)
 
 
 class PDFLCNode(SampleDriven):

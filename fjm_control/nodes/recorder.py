@@ -18,22 +18,25 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import json
 import os
 import pathlib
 import time
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fjm_control.core.cdr import cdr_header_stamp_ns
-from fjm_control.io.bag import CONTROL_DURATION_KEY, DISTROS, STORAGES, BagError, BagWriter, QosSpec
-from fjm_control.core.params import check, spec
+from fjm_control.io.bag import CONTROL_DURATION_KEY, DISTROS, SCHEME_KEY, SETTINGS_KEY, STORAGES, BagError, BagWriter, QosSpec
+from fjm_control.core.params import check, declared_names, spec
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATE_TYPE, SCHEDULE_TYPE, TOPIC_TYPES
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import RECORDER_QOS, SCHEDULE_READER_QOS
 from fjm_control.ros.spin import run_node
+from fjm_control.ros.protocol import FjmNode
 
 
 DRAIN_QUIET_S = 0.5
@@ -90,7 +93,35 @@ def check_topics(topics: list[str]) -> dict[str, str]:
     return out
 
 
-class RecorderNode(Node):
+def run_facts(node: Node) -> dict[str, str]:
+    """The read-only ``scheme`` and ``settings`` parameters (what ``fjm run`` and the launch files
+    set: the scheme's name and the run's settings as a JSON object) as ``custom_data`` entries of
+    the bag; ValueError naming a ``settings`` that is not a JSON object."""
+    out = {}
+    scheme = str(node.declare_parameter("scheme", "", ParameterDescriptor(
+        description="the scheme recorded, written into the bag (fjm run sets it)", read_only=True)).value)
+    settings = str(node.declare_parameter("settings", "", ParameterDescriptor(
+        description="the run's settings as a JSON object, written into the bag (fjm run sets it)",
+        read_only=True)).value)
+    if scheme:
+        out[SCHEME_KEY] = scheme
+    if settings:
+        try:
+            ok = isinstance(json.loads(settings), dict)
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"recorder.settings = {settings[:80]!r} is not allowed; allowed a JSON object")
+        out[SETTINGS_KEY] = settings
+    return out
+
+
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares."""
+    return declared_names(RecorderConfig) | {"output", "topics", "scheme", "settings"}
+
+
+class RecorderNode(Node, FjmNode):
     """Records :data:`TOPIC_TYPES` (or the ``topics`` parameter) into the bag at ``output``."""
 
     def __init__(self) -> None:
@@ -107,6 +138,8 @@ class RecorderNode(Node):
         self.path = self.writer.path
         if c.control_duration > 0.0:
             self.writer.set_custom(CONTROL_DURATION_KEY, repr(c.control_duration))
+        for key, value in run_facts(self).items():
+            self.writer.set_custom(key, value)
         self.undecodable = 0
         self.drain_quiet_s = DRAIN_QUIET_S
         self.last_input_at = time.monotonic()

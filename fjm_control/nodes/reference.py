@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from fjm_control.core.cdr import decode_joint_state
-from fjm_control.core.params import check, spec
+from fjm_control.core.params import check, declared_names, spec
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.messages import BadMessage, check_lead, read_joint_state, read_stamp
 from fjm_control.core.topics import JOINT_STATES, REFERENCE
@@ -30,6 +30,7 @@ from fjm_control.ros.messages import BadInputCounter, schedule_message
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import LATCHED_QOS, LOOP_QOS
 from fjm_control.ros.spin import run_node
+from fjm_control.ros.protocol import FjmNode
 
 MAX_ABS_DEG = 3600.0
 """deg: the largest step value or initial value accepted (ten turns)."""
@@ -67,7 +68,12 @@ def check_steps(times: list[float], values: list[float]) -> None:
         raise ValueError(f"steps_deg = {values!r} is out of range [{-MAX_ABS_DEG:g}, {MAX_ABS_DEG:g}] deg")
 
 
-class ReferenceNode(Node):
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares."""
+    return declared_names(ReferenceConfig) | {"step_times", "steps_deg"}
+
+
+class ReferenceNode(Node, FjmNode):
     def __init__(self) -> None:
         super().__init__("reference")
         self.times = declare_list(self, "step_times", [0.0], "step times (s) after the anchor, increasing")

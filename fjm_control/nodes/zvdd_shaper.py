@@ -18,7 +18,8 @@ import dataclasses
 import math
 
 from fjm_control.core.calibrated import SHAPER_CALIBRATED
-from fjm_control.core.params import check, replace, spec, specs
+from fjm_control.core.defaults import rate_spec
+from fjm_control.core.params import check, declared_names, replace, specs
 from fjm_control.core.shapers import ShaperConfig
 from fjm_control.core.topics import REFERENCE_SHAPED
 from fjm_control.ros.parameters import declare_config, live_retune
@@ -30,10 +31,15 @@ from fjm_control.ros.spin import run_node
 class ShaperNodeConfig:
     """Wiring of the ``zvdd_shaper`` node (the shaper's own parameters are ShaperConfig)."""
 
-    rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="control rate")
+    rate_hz: float = rate_spec("control rate")
 
     def __post_init__(self) -> None:
         check(self)
+
+
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares."""
+    return declared_names(ShaperNodeConfig, SHAPER_CALIBRATED)
 
 
 class ShaperNode(SampleDriven):

@@ -18,15 +18,11 @@ import numpy as np
 
 from fjm_plant_sim.model import Plant, Profile, Sensor, profile
 
-from fjm_control.core import paper
+from fjm_control.core import paper, schemes
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.shapers import ShaperConfig
-
-SCHEMES = ("pd_flc", "pd_flc_flc", "pd_flc_is")
-"""Section V: PD-FLC alone, with the non-collocated FLC summed, with a ZVDD-shaped reference."""
-
 
 @dataclasses.dataclass(frozen=True)
 class Run:
@@ -73,8 +69,7 @@ def simulate(
     ``primary`` policy does when nc_flc answers after pd_flc (its last answer is held), and the
     recorded nc term is the one applied.
     """
-    if scheme not in SCHEMES:
-        raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
+    record = schemes.get(scheme)
     if not (math.isfinite(duration) and duration > 0.0):
         raise ValueError(f"duration must be finite and > 0 s, got {duration!r}")
     if not (isinstance(delay, int) and delay >= 0):
@@ -86,9 +81,9 @@ def simulate(
     sensor = Sensor(prof.sensor)
     ref = reference if reference is not None else StepSchedule.from_degrees([0.0], [step_deg])
     pd_ctl = PDFLC(pd)
-    nc_ctl = NCFLC(nc if nc is not None else NC_FLC_CALIBRATED) if scheme == "pd_flc_flc" else None
+    nc_ctl = NCFLC(nc if nc is not None else NC_FLC_CALIBRATED) if record.has("nc_flc") else None
     shp = None
-    if scheme == "pd_flc_is":
+    if record.shaped:
         shp = (shaper if shaper is not None else SHAPER_CALIBRATED).streaming(dt)
     n = int(round(duration / dt)) + 1
     rows: list[tuple[float, ...]] = []

@@ -17,7 +17,8 @@ import math
 
 import numpy as np
 
-from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core import schemes
+from fjm_control.offline.closed_loop import simulate
 from fjm_control.offline.evaluation import scheme_metrics
 
 
@@ -98,8 +99,7 @@ def near(m: dict, ref: dict, c: Criterion = CRITERION) -> tuple[float, float, bo
 def delay_margin(scheme: str, dt: float = 1e-3, duration: float = 5.0) -> DelayMargin:
     """The delay margin of ``scheme`` at period ``dt`` (s), from ``duration`` s responses (>= 2 s)
     to the paper's step with the configurations the nodes run."""
-    if scheme not in SCHEMES:
-        raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
+    schemes.get(scheme)
     if not (math.isfinite(dt) and dt > 0.0):
         raise ValueError(f"dt must be finite and > 0 s, got {dt!r}")
     if not (math.isfinite(duration) and duration >= 2.0):
@@ -121,9 +121,9 @@ def delay_margin(scheme: str, dt: float = 1e-3, duration: float = 5.0) -> DelayM
     return DelayMargin(scheme, dt, samples, tuple(rows))
 
 
-def margins_ms(dt: float = 1e-3) -> dict[str, float]:
-    """Every scheme's margin (ms) at period ``dt`` (s)."""
-    return {s: delay_margin(s, dt).ms for s in SCHEMES}
+def margins_ms(dt: float = 1e-3, names: tuple[str, ...] = schemes.PAPER) -> dict[str, float]:
+    """The margins (ms) of the schemes ``names`` (the paper's) at period ``dt`` (s), computed."""
+    return {s: delay_margin(s, dt).ms for s in names}
 
 
 NC_LAGS = (1, 2, 5)
@@ -136,10 +136,11 @@ def nc_lag_effect(lags: tuple[int, ...] = NC_LAGS, dt: float = 1e-3,
     """PD-FLC-FLC at a one-sample command delay with the nc-FLC term held ``lag`` samples more
     (the mixer's ``primary`` policy when nc_flc answers late): per lag, the overshoot (points)
     and max |deflection| (deg) minus the one-sample response's, and whether :func:`near` holds."""
-    ref = simulate("pd_flc_flc", dt=dt, duration=duration, delay=1)
+    scheme = schemes.find(schemes.CONTROLLERS, shaped=False).name
+    ref = simulate(scheme, dt=dt, duration=duration, delay=1)
     base = scheme_metrics(ref.t, ref.theta, ref.alpha)
     out = []
     for lag in lags:
-        run = simulate("pd_flc_flc", dt=dt, duration=duration, delay=1, nc_lag=lag)
+        run = simulate(scheme, dt=dt, duration=duration, delay=1, nc_lag=lag)
         out.append((lag, *near(scheme_metrics(run.t, run.theta, run.alpha), base)))
     return tuple(out)

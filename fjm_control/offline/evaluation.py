@@ -24,6 +24,7 @@ from typing import Sequence
 
 import numpy as np
 
+from fjm_control.core import schemes
 from fjm_control.offline import metrics
 from fjm_control.offline.closed_loop import simulate
 from fjm_control.offline.numbers import json_number
@@ -73,12 +74,13 @@ def scheme_metrics(t: np.ndarray, theta_rad: np.ndarray, alpha_rad: np.ndarray,
 
 @functools.lru_cache(maxsize=8)
 def _reference_metrics(dt: float, duration: float, delay: int) -> dict:
-    r = simulate("pd_flc", duration=duration, dt=dt, delay=delay)
+    r = simulate(schemes.MODE_REFERENCE, duration=duration, dt=dt, delay=delay)
     return scheme_metrics(r.t, r.theta, r.alpha)
 
 
 def reference_metrics(dt: float = 1e-3, duration: float = 5.0, delay: int = 0) -> dict:
-    """Metrics of the offline PD-FLC run (paper profile, 50 deg step; ``dt``, ``duration`` in s,
+    """Metrics of the offline run of :data:`~fjm_control.core.schemes.MODE_REFERENCE` (PD-FLC;
+    paper profile, 50 deg step; ``dt``, ``duration`` in s,
     ``delay`` in samples): the run whose modes every other scheme is read at."""
     return copy.deepcopy(_reference_metrics(float(dt), float(duration), int(delay)))
 
@@ -93,4 +95,4 @@ def paper_metrics(scheme: str, t: np.ndarray, theta_rad: np.ndarray, alpha_rad: 
     """:func:`scheme_metrics` by the paper's convention (Table IV): PD-FLC at its own modes, the
     other schemes' levels read at PD-FLC's (:func:`reference_modes` at period ``dt`` s). What
     ``fjm reproduce``, ``fjm run`` and ``fjm report`` print."""
-    return scheme_metrics(t, theta_rad, alpha_rad, reference_modes(dt) if scheme != "pd_flc" else None)
+    return scheme_metrics(t, theta_rad, alpha_rad, reference_modes(dt) if scheme != schemes.MODE_REFERENCE else None)

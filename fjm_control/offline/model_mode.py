@@ -10,7 +10,8 @@ from numpy.typing import NDArray
 
 from fjm_plant_sim.model import Plant, Profile, profile
 
-from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core import schemes
+from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED
 from fjm_control.core.controllers import NCFLC, PDFLC, NCFLCConfig, PDFLCConfig
 from fjm_control.offline.free_oscillation import HUB_HELD_RATIO
@@ -59,7 +60,7 @@ def _small_signal_run(prof: Profile, scheme: str, dt: float, delay: int, pd: PDF
     closed_loop.simulate with exact sensors. Returns (x rows, blow-up sample or None)."""
     plant = Plant(dataclasses.replace(prof, voltage_limit=None), dt)
     pd_ctl = PDFLC(pd)
-    nc_ctl = NCFLC(nc if nc is not None else NC_FLC_CALIBRATED) if scheme == "pd_flc_flc" else None
+    nc_ctl = NCFLC(nc if nc is not None else NC_FLC_CALIBRATED) if schemes.get(scheme).has("nc_flc") else None
     pending = [0.0] * delay
     x = (0.0, eps, 0.0, 0.0)
     limit = MODEL_GROWTH_LIMIT * eps
@@ -127,8 +128,7 @@ def model_mode(
     Otherwise, or without a voltage limit, ValueError: the model gives no mode to compare.
     """
     prof = profile(prof) if isinstance(prof, str) else prof
-    if scheme not in SCHEMES:
-        raise ValueError(f"unknown scheme {scheme!r}; known: {', '.join(SCHEMES)}")
+    schemes.get(scheme)
     dt = finite_real("dt", dt)
     if dt <= 0.0:
         raise ValueError(f"dt must be > 0 s, got {dt!r}")

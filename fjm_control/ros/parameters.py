@@ -79,11 +79,13 @@ def unknown_overrides(node: Node) -> list[str]:
     return sorted(name for name in overrides if not node.has_parameter(name))
 
 
-def warn_unknown_overrides(node: Node) -> None:
-    """Log a warning naming :func:`unknown_overrides` and the parameters ``node`` has."""
+def log_unknown_overrides(node: Node) -> None:
+    """Log an error naming :func:`unknown_overrides` and the parameters ``node`` has (``fjm run``
+    and the launch files refuse such a name before anything starts; a node started by hand goes
+    on without it)."""
     unknown = unknown_overrides(node)
     if unknown:
         known = sorted(node._parameters)
-        node.get_logger().warning(
+        node.get_logger().error(
             f"{', '.join(unknown)}: no such parameter of {node.get_name()} (a typo in a name or a "
             f"parameter file?), ignored; its parameters: {', '.join(known)}")

@@ -18,6 +18,7 @@ from fjm_control.core.topics import JOINT_STATES, REFERENCE
 from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter
 from fjm_control.ros.qos import PUBLISH_QOS, SCHEDULE_READER_QOS, loop_reader
+from fjm_control.ros.protocol import FjmNode
 
 
 def take_waiting(sub: Any) -> Any:
@@ -27,7 +28,7 @@ def take_waiting(sub: Any) -> Any:
     return got[0] if got is not None else None
 
 
-class SampleDriven(Node):
+class SampleDriven(Node, FjmNode):
     """Base of the nodes that answer each plant sample with one value stamped like the sample.
 
     Subclasses implement ``compute(stamp_ns, state, dt) -> value | None``

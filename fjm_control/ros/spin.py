@@ -24,7 +24,8 @@ RCLError = _rclpy.RCLError
 """What ``rclpy.init`` raises on ROS arguments it cannot use (an unparsable parameter file)."""
 
 from fjm_control.ros import entry, lifeline, realtime
-from fjm_control.ros.parameters import warn_unknown_overrides
+from fjm_control.ros.parameters import log_unknown_overrides
+from fjm_control.ros.protocol import hooks
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 LOST_GRACE_S = 5.0
@@ -139,20 +140,18 @@ def drain(executor: Any, nodes: Sequence[Node], stop: list[int], limit: float = 
     until each has had none (``last_input_at``, ``time.monotonic`` s) for its quiet time or has
     caught up (its ``drained()``, asked after ``begin_drain()``: it received input sent after
     the stop), a further signal arrives in ``stop``, or ``limit`` s have passed."""
-    draining = [n for n in nodes if getattr(n, "drain_quiet_s", None) is not None]
+    draining = [n for n in nodes if hooks(n).drain_quiet_s is not None]
     if not draining:
         return
     for n in draining:
-        if getattr(n, "begin_drain", None) is not None:
-            n.begin_drain()
+        n.begin_drain()
     signals = len(stop)
     draining[0].get_logger().info("stopping once no input has come for "
                                   f"{max(n.drain_quiet_s for n in draining):g} s (signal again to stop now)")
     end = time.monotonic() + limit
     while time.monotonic() < end and rclpy.ok() and len(stop) <= signals:
         now = time.monotonic()
-        if all(now - n.last_input_at > n.drain_quiet_s or (getattr(n, "drained", None) is not None and n.drained())
-               for n in draining):
+        if all(now - n.last_input_at > n.drain_quiet_s or n.drained() for n in draining):
             return
         executor.spin_once(timeout_sec=0.01)
 
@@ -165,7 +164,7 @@ def wait_for_acks(nodes: Sequence[Any]) -> bool:
     acknowledged."""
     from rclpy.duration import Duration
 
-    waiting = [n for n in nodes if getattr(n, "ack_wait_s", None) is not None]
+    waiting = [n for n in nodes if hooks(n).ack_wait_s is not None]
     end = time.monotonic() + max((n.ack_wait_s for n in waiting), default=0.0)
     ok = True
     for node in waiting:
@@ -179,7 +178,7 @@ def _quiet_or_late(nodes: Sequence[Node], lost_at: float) -> str | None:
     """Why to stop now that the launcher is gone: every node with ``sources_quiet()`` has no live
     source, or :data:`LOST_GRACE_S` has passed since ``lost_at`` (``time.monotonic`` s); None to
     go on."""
-    if all(n.sources_quiet() for n in nodes if getattr(n, "sources_quiet", None) is not None):
+    if all(hooks(n).sources_quiet() for n in nodes):
         return "its sources quiet"
     if time.monotonic() - lost_at >= LOST_GRACE_S:
         return f"input still arriving {LOST_GRACE_S:g} s later"
@@ -201,7 +200,7 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
             executor.add_node(node)
         next_check = 0.0
         lost_at = None
-        while not stop and rclpy.ok() and not any(getattr(n, "finished", False) for n in nodes):
+        while not stop and rclpy.ok() and not any(hooks(n).finished for n in nodes):
             executor.spin_once(timeout_sec=min(period, 0.01) if lost else period)
             if lost:
                 lost_at = lost_at if lost_at is not None else time.monotonic()
@@ -216,12 +215,10 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
                     if until():
                         break
         drain(executor, nodes, stop)
-        exits = [n.on_exit for n in nodes if getattr(n, "on_exit", None) is not None]
-        for on_exit in exits:
-            on_exit()
-        if exits:
-            for _ in range(3):
-                executor.spin_once(timeout_sec=0.01)
+        for n in nodes:
+            hooks(n).on_exit()
+        for _ in range(3):
+            executor.spin_once(timeout_sec=0.01)
         wait_for_acks(nodes)
     finally:
         executor.shutdown()
@@ -230,7 +227,7 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
 def write_report(node: Node, directory: str) -> None:
     """``<directory>/<node name>.json``: the node's counts of refused input (:data:`REPORT_ENV`);
     never raises."""
-    bad = getattr(node, "bad", None)
+    bad = hooks(node).bad
     try:
         path = os.path.join(directory, f"{node.get_name()}.json")
         tmp = f"{path}.{os.getpid()}.tmp"
@@ -290,7 +287,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str], prog: st
             print(f"{prog}: {exc}", file=sys.stderr)
             return 2
         for node in nodes:
-            warn_unknown_overrides(node)
+            log_unknown_overrides(node)
             node.get_logger().info("ready")
         for refused in refusals:
             nodes[0].get_logger().warning(f"real-time request refused: {refused}")

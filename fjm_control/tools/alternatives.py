@@ -18,7 +18,8 @@ from fjm_plant_sim.model import PlantParams, profile
 from fjm_control.offline import metrics
 from fjm_control.core.calibrated import NC_FLC_ALTERNATIVES, NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.shapers import ShaperConfig
-from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core import schemes
+from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, PDFLCConfig
 from fjm_control.offline.evaluation import PSD_WINDOW, SETTLING_BAND, modes_of, reference_modes, scheme_metrics
 
@@ -77,8 +78,8 @@ def tables() -> str:
     ])
     section("One-sample command delay (what a ROS loop adds), calibrated configuration", [
         _row(f"{s}, delay {d}", simulate(s, nc=NC_FLC_CALIBRATED, shaper=SHAPER_CALIBRATED, delay=d),
-             None if s == "pd_flc" else ref)
-        for s in SCHEMES for d in (0, 1)
+             None if s == schemes.MODE_REFERENCE else ref)
+        for s in schemes.PAPER for d in (0, 1)
     ])
     run = simulate("pd_flc")
     out.extend(["### PSD convention, PD-FLC deflection (first three modes, Hz @ dB)", "",

@@ -96,7 +96,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core import schemes
+from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, VOLTAGE_CMD
 from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
@@ -107,6 +108,8 @@ from fjm_control.tools.floors import bench_floors, busy_loops, floors_table
 from fjm_control.tools.hops import bench_hops, hops_table
 from fjm_control.tools.progress import bar
 from fjm_control.tools.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
+
+SCHEMES = schemes.PAPER
 
 SIZES = (201, 2001, 20001)
 NC_RANGES = (1.2, 0.015, 447.0)
@@ -205,7 +208,7 @@ VARIANTS: dict[str, dict] = {
     "composed_cpu_latency": {"composed": True, "cpu_latency": True},
     "composed_bag_cpu_latency": {"composed": True, "bag": True, "cpu_latency": True},
 }
-"""Live-graph configurations measured side by side (:class:`fjm_control.tools.run.RunSpec` fields).
+"""Live-graph configurations measured side by side (:class:`fjm_control.deploy.spec.RunSpec` fields).
 Each runs with ``fjm run``'s defaults but for its fields (SCHED_FIFO where permitted);
 ``*_normal`` is the same at normal priority (``--no-realtime``); ``composed*_sync`` publishes
 synchronously (``--publication synchronous``); ``*_cpu_latency`` holds
@@ -374,13 +377,15 @@ def graph_figures(result: dict) -> dict:
 def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = False, busy: int = 0,
           **kw) -> dict:
     """One ``fjm run`` of the bench's scheme: ``params`` per node over the scheme's file, ``bag``
-    records, ``busy`` busy loops beside, the rest :class:`~fjm_control.tools.run.RunSpec` fields.
+    records, ``busy`` busy loops beside, the rest :class:`~fjm_control.deploy.spec.RunSpec` fields.
     A run too short for metrics (``ShortRun``) gives the plant's figures, no response, and its
     reason under ``short``; its logs are kept (any failure's are), the others' removed."""
     import pathlib
 
-    from fjm_control.tools.logdirs import scratch
-    from fjm_control.tools.run import RunSpec, ShortRun, run as run_graph
+    from fjm_control.deploy.logdirs import scratch
+    from fjm_control.deploy.spec import RunSpec
+    from fjm_control.deploy.results import ShortRun
+    from fjm_control.deploy.session import run as run_graph
 
     try:
         with scratch("bench") as tmp:

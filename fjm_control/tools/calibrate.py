@@ -54,12 +54,17 @@ from typing import Callable
 import numpy as np
 from scipy.optimize import differential_evolution, minimize
 
-from fjm_control.core import paper
+from fjm_control.core import paper, schemes
 from fjm_control.core.shapers import ShaperConfig
 from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.controllers import NCFLCConfig
 from fjm_control.tools.progress import bar
 from fjm_control.offline.evaluation import reference_metrics, reference_modes, scheme_metrics
+
+NC_SCHEME = schemes.find(schemes.CONTROLLERS, shaped=False).name
+"""The scheme the non-collocated FLC is calibrated in (PD-FLC-FLC, its Table IV row)."""
+IS_SCHEME = schemes.find(("pd_flc",), shaped=True).name
+"""The scheme the ZVDD shaper is calibrated in (PD-FLC-IS, its Table IV row)."""
 
 FAMILIES: tuple[tuple[float, str], ...] = ((1.0, "measured"), (1.0, "difference"),
                                            (-1.0, "measured"), (-1.0, "difference"))
@@ -84,19 +89,20 @@ def _values(m: dict | None) -> list[float] | None:
 
 def score(m: dict, scheme: str, ref: dict) -> float:
     """Distance of a scheme's metrics from its Table IV column (``paper`` objective, module docstring)."""
-    target = paper.TABLE_IV[scheme]
+    row = schemes.get(scheme).paper_row
+    target = paper.TABLE_IV[row]
     vals = _values(m)
     if vals is None:
         return 1e6
     rise, settle, os_, dmax, mode1 = vals
     s = ((rise - target["rise_time_s"]) / target["rise_time_s"]) ** 2
     s += ((settle - target["settling_time_s"]) / target["settling_time_s"]) ** 2
-    s += ((os_ - target["overshoot_pct"]) / paper.OVERSHOOT_TOLERANCE_PTS[scheme]) ** 2
-    want_drop = target["modes"][0][1] - paper.TABLE_IV["pd_flc"]["modes"][0][1]
+    s += ((os_ - target["overshoot_pct"]) / paper.OVERSHOOT_TOLERANCE_PTS[row]) ** 2
+    want_drop = target["modes"][0][1] - paper.TABLE_IV[schemes.MODE_REFERENCE]["modes"][0][1]
     got_drop = mode1 - ref["modes"][0]["magnitude_db"]
     s += ((got_drop - want_drop) / 10.0) ** 2
     ratio = dmax / ref["max_abs_deflection_deg"]
-    s += 10.0 * max(0.0, ratio - paper.DEFLECTION_RATIO_MAX[scheme]) ** 2 / paper.DEFLECTION_RATIO_MAX[scheme] ** 2
+    s += 10.0 * max(0.0, ratio - paper.DEFLECTION_RATIO_MAX[row]) ** 2 / paper.DEFLECTION_RATIO_MAX[row] ** 2
     return float(s)
 
 
@@ -106,13 +112,13 @@ def target_checks(m: dict | None, ref: dict, mode1_max_db: float) -> dict[str, b
     keys = ("rise", "settling", "overshoot", "deflection_ratio", "mode1")
     if vals is None:
         return {k: False for k in keys}
-    t = paper.TABLE_IV["pd_flc_flc"]
+    t = paper.TABLE_IV[NC_SCHEME]
     rise, settle, os_, dmax, mode1 = vals
     return {
         "rise": abs(rise / t["rise_time_s"] - 1.0) <= paper.TIME_TOLERANCE,
         "settling": abs(settle / t["settling_time_s"] - 1.0) <= paper.TIME_TOLERANCE,
-        "overshoot": abs(os_ - t["overshoot_pct"]) <= paper.OVERSHOOT_TOLERANCE_PTS["pd_flc_flc"],
-        "deflection_ratio": dmax / ref["max_abs_deflection_deg"] <= paper.DEFLECTION_RATIO_MAX["pd_flc_flc"],
+        "overshoot": abs(os_ - t["overshoot_pct"]) <= paper.OVERSHOOT_TOLERANCE_PTS[NC_SCHEME],
+        "deflection_ratio": dmax / ref["max_abs_deflection_deg"] <= paper.DEFLECTION_RATIO_MAX[NC_SCHEME],
         "mode1": mode1 < mode1_max_db,
     }
 
@@ -122,11 +128,11 @@ def target_score(m: dict | None, ref: dict, mode1_max_db: float) -> float:
     vals = _values(m)
     if vals is None:
         return 1e6
-    t = paper.TABLE_IV["pd_flc_flc"]
+    t = paper.TABLE_IV[NC_SCHEME]
     rise, settle, os_, dmax, mode1 = vals
     tol_t = paper.TIME_TOLERANCE
-    tol_os = paper.OVERSHOOT_TOLERANCE_PTS["pd_flc_flc"]
-    r_max = paper.DEFLECTION_RATIO_MAX["pd_flc_flc"]
+    tol_os = paper.OVERSHOOT_TOLERANCE_PTS[NC_SCHEME]
+    r_max = paper.DEFLECTION_RATIO_MAX[NC_SCHEME]
 
     def h(x: float) -> float:
         return max(0.0, x) ** 2
@@ -136,7 +142,7 @@ def target_score(m: dict | None, ref: dict, mode1_max_db: float) -> float:
     s += h((abs(os_ - t["overshoot_pct"]) - tol_os) / tol_os)
     s += h((dmax / ref["max_abs_deflection_deg"] - r_max) / r_max)
     s += h((mode1 - mode1_max_db) / MODE1_SCALE_DB)
-    return float(s + 0.01 * score(m, "pd_flc_flc", ref))
+    return float(s + 0.01 * score(m, NC_SCHEME, ref))
 
 
 NC_BOUNDS = np.array([
@@ -172,7 +178,7 @@ def nc_metrics(cfg: NCFLCConfig | None, ref: dict, duration: float = 5.0) -> dic
     """PD-FLC-FLC metrics with ``cfg`` read at PD-FLC's modes; None if the run diverges."""
     if cfg is None:
         return None
-    run = simulate("pd_flc_flc", nc=cfg, duration=duration)
+    run = simulate(NC_SCHEME, nc=cfg, duration=duration)
     if not np.all(np.isfinite(run.x)) or np.abs(run.x[:, 0]).max() > 10.0:
         return None
     return scheme_metrics(run.t, run.theta, run.alpha, reference_modes())
@@ -192,7 +198,7 @@ def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_
     def obj(m: dict | None) -> float:
         if m is None:
             return 1e6
-        return target_score(m, ref, mode1_max_db) if objective == "targets" else score(m, "pd_flc_flc", ref)
+        return target_score(m, ref, mode1_max_db) if objective == "targets" else score(m, NC_SCHEME, ref)
 
     per_family = []
     for sign, rate in families:
@@ -220,7 +226,7 @@ def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_
     m = nc_metrics(cfg, ref, duration)
     info = {
         "objective": objective,
-        "score_paper": score(m, "pd_flc_flc", ref) if m is not None else 1e6,
+        "score_paper": score(m, NC_SCHEME, ref) if m is not None else 1e6,
         "score_targets": target_score(m, ref, mode1_max_db),
         "mode1_max_db": mode1_max_db,
         "targets_met": target_checks(m, ref, mode1_max_db + MODE1_MARGIN_DB),
@@ -230,9 +236,9 @@ def search_nc(seed: int, mode1_max_db: float, *, objective: str = "targets", de_
 
 
 def _evaluate_shaper(wn: float, zeta: float, ref: dict, duration: float) -> tuple[float, dict]:
-    run = simulate("pd_flc_is", shaper=ShaperConfig("zvdd", wn, zeta), duration=duration)
+    run = simulate(IS_SCHEME, shaper=ShaperConfig("zvdd", wn, zeta), duration=duration)
     m = scheme_metrics(run.t, run.theta, run.alpha, reference_modes())
-    return score(m, "pd_flc_is", ref), m
+    return score(m, IS_SCHEME, ref), m
 
 
 def search_shaper(freqs_hz: np.ndarray, zetas: np.ndarray, duration: float = 5.0,

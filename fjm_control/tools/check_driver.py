@@ -224,7 +224,9 @@ def run(options: argparse.Namespace, log: Callable[[str], None] = print) -> tupl
     from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
     from fjm_control.ros.spin import make_executor
 
-    from fjm_control.tools.run import PROFILE, config_file
+    from fjm_control.deploy.environment import PROFILE
+
+    from fjm_control.deploy.files import config_file
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     os.environ.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(config_file(PROFILE, ".xml")))

@@ -108,9 +108,10 @@ def ring_node_class():
     from sensor_msgs.msg import JointState
 
     from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
+    from fjm_control.ros.protocol import FjmNode
     from fjm_plant_sim.clock import SampleClock
 
-    class RingNode(Node):
+    class RingNode(Node, FjmNode):
         """Node ``index`` of ``size``: forwards what arrives on its topic to the next node's; node 0
         sends at 1 kHz and times the returns over ``seconds`` s, then is ``finished``."""
 
@@ -192,7 +193,7 @@ def ring_node_class():
 def _realtime_env(name: str, realtime: bool, cpu_latency: bool | None) -> tuple[dict[str, str], bool]:
     """``fjm run``'s real-time variables for executable ``name`` (``cpu_latency`` None: its
     default), and whether the CPU latency request is among them."""
-    from fjm_control.tools.run import cpu_latency_choice, realtime_env
+    from fjm_control.deploy.environment import cpu_latency_choice, realtime_env
 
     cpu = cpu_latency_choice(cpu_latency)[0]
     return realtime_env(name, realtime, "normal", cpu_latency=cpu), cpu
@@ -221,8 +222,8 @@ def measure_ring(seconds: float, composed: bool, realtime: bool = True, transpor
     """The ring of :data:`LOOP_CHAIN`'s nodes, separate or composed, in ``fjm run``'s environment
     (private domain, ``transport``'s profile, the publication mode and real-time settings ``fjm
     run`` would choose; ``cpu_latency`` None: its default)."""
-    from fjm_control.tools.logdirs import scratch
-    from fjm_control.tools.run import PUBLICATION_ENV, publication_choice, ros_env
+    from fjm_control.deploy.logdirs import scratch
+    from fjm_control.deploy.environment import PUBLICATION_ENV, publication_choice, ros_env
 
     cpu = _realtime_env(LOOP_CHAIN[0], realtime, cpu_latency)[1]
     env = ros_env(transport)

@@ -26,7 +26,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from fjm_control.ros.hop_trace import ENV
-from fjm_control.tools.logdirs import scratch
+from fjm_control.deploy.logdirs import scratch
 
 PATH = (("to pd_flc", ("plant_sim", "pub"), ("pd_flc", "in")),
         ("pd_flc", ("pd_flc", "in"), ("pd_flc", "pub")),

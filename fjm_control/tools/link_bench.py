@@ -19,12 +19,12 @@ import pathlib
 import subprocess
 import sys
 
-from fjm_control.core.graph import sample_readers
+from fjm_control.core import schemes
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
 from fjm_control.ros import lifeline
 from fjm_control.ros.entry import stop_signals_held
-from fjm_control.tools.logdirs import scratch
-from fjm_control.tools.run import stop_all
+from fjm_control.deploy.logdirs import scratch
+from fjm_control.deploy.processes import stop_all
 from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
 
 DELAYS_MS = (0.0, 2.0, 4.0, 6.0, 8.0)
@@ -62,7 +62,7 @@ def _across(hosts: TwoHosts, tmp: pathlib.Path, envs: dict, scheme: str, duratio
     tag = "link" if delay_ms is None else f"relay_{delay_ms:g}"
     stats = tmp / f"plant_{tag}.json"
     max_age = 0.0 if delay_ms is not None else max(margin_s - 1.0 / rate, 1.0 / rate)
-    plant_args = [_bin("plant_sim"), "--ros-args", "-p", f"wait_for_subscribers:={sample_readers(scheme) + 2}",
+    plant_args = [_bin("plant_sim"), "--ros-args", "-p", f"wait_for_subscribers:={schemes.get(scheme).sample_readers + 2}",
                   "-p", f"stats_file:={stats}", "-p", f"max_command_age:={max_age!r}",
                   "-p", f"latency_warning:={margin_s / 2!r}"]
     procs = {}
@@ -90,7 +90,7 @@ def bench_link(scheme: str, duration: float, delays_ms: tuple[float, ...] = DELA
     why = unavailable()
     if why is not None:
         return {"skipped": why}
-    from fjm_control.tools.run import ros_env
+    from fjm_control.deploy.environment import ros_env
 
     margin = delay_margin(scheme, 1.0 / rate)
     ref = margin.rows[0][1]

@@ -14,12 +14,14 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.core import schemes
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
-from fjm_control.tools.logdirs import scratch
-from fjm_control.tools.run import DEFAULT_TRANSPORT, RunSpec
+from fjm_control.deploy.logdirs import scratch
+from fjm_control.deploy.environment import DEFAULT_TRANSPORT
+from fjm_control.deploy.spec import RunSpec
 
-GRAPH_SCHEME = "pd_flc_flc"
+SCHEMES = schemes.PAPER
+GRAPH_SCHEME = schemes.DEFAULT
 """The scheme of the bench's live graph and of the targets."""
 RECORDED_S = 4.0
 """s of response after the step in each recorded run of part (h)."""
@@ -34,10 +36,10 @@ def _judge(metrics: dict, ref: dict) -> dict:
 def bench_recorded(n: int, duration: float = RECORDED_S, step: Callable[[], object] = lambda: None,
                    run_graph: Callable | None = None) -> dict:
     """Part (h): per scheme, ``n`` recorded real-time runs judged against the offline one-sample
-    response; ``step()`` after each run. ``run_graph`` is :func:`fjm_control.tools.run.run`
+    response; ``step()`` after each run. ``run_graph`` is :func:`fjm_control.deploy.session.run`
     unless given (the tests give a stand-in)."""
     if run_graph is None:
-        from fjm_control.tools.run import run as run_graph
+        from fjm_control.deploy.session import run as run_graph
     out: dict[str, dict] = {}
     for scheme in SCHEMES:
         ref = delay_margin(scheme).rows[0][1]
@@ -233,7 +235,7 @@ TARGETS: tuple[Target, ...] = (
     Target("recorded 4 s runs of each scheme", "0 off the offline one-sample response", _recorded_row),
 )
 """Issue 10's targets (PD-FLC-FLC at 1 kHz on this 2-core machine; the kill row is met when
-``fjm run``'s default transport, :data:`~fjm_control.tools.run.DEFAULT_TRANSPORT`, has no stall)."""
+``fjm run``'s default transport, :data:`~fjm_control.deploy.environment.DEFAULT_TRANSPORT`, has no stall)."""
 
 
 def targets_table(res: dict) -> list[str]:

@@ -8,16 +8,18 @@ import math
 import pathlib
 import sys
 
-from fjm_control.core import paper
+from fjm_control.core import paper, schemes
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.shapers import ShaperConfig
-from fjm_control.offline.closed_loop import SCHEMES, Run, simulate
+from fjm_control.offline.closed_loop import Run, simulate
 from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLCConfig
 from fjm_control.io.figures import finish_psd, mark_frequencies, plot_psd, shown
 from fjm_control.offline.delay_margin import CRITERION, margins_ms, nc_lag_effect
 from fjm_control.offline.evaluation import deflection_psd, reference_metrics, reference_modes, scheme_metrics
 
-LABELS = {"pd_flc": "PD-FLC", "pd_flc_flc": "PD-FLC-FLC", "pd_flc_is": "PD-FLC-IS"}
+PAPER = schemes.PAPER
+REF = schemes.MODE_REFERENCE
+LABELS = {s: schemes.get(s).label for s in PAPER}
 
 NC_CONFIGS: dict[str, NCFLCConfig] = {"calibrated": NC_FLC_CALIBRATED, "literal": NC_FLC_LITERAL}
 
@@ -31,11 +33,13 @@ def run_all(nc_config: str = "calibrated", duration: float = 5.0, dt: float = 1e
     runs = {
         s: simulate(s, duration=duration, dt=dt, nc=NC_CONFIGS[nc_config], shaper=shp, delay=delay,
                     step_deg=paper.STEP_DEG)
-        for s in SCHEMES
+        for s in PAPER
     }
-    out = {"pd_flc": reference_metrics(dt, duration, delay)}
+    out = {REF: reference_metrics(dt, duration, delay)}
     ref_freqs = reference_modes(dt, duration, delay)
-    for s in SCHEMES[1:]:
+    for s in PAPER:
+        if s == REF:
+            continue
         out[s] = scheme_metrics(runs[s].t, runs[s].theta, runs[s].alpha, ref_freqs)
     return runs, out
 
@@ -55,27 +59,27 @@ def _fmt(v: float | None, spec: str) -> str:
 def table(metrics: dict) -> str:
     """Table IV side by side: fjm, paper, relative error (points for overshoot, dB for modes)."""
     rows = []
-    head = f"{'metric':<24}" + "".join(f"{LABELS[s]:>36}" for s in SCHEMES)
-    sub = f"{'':<24}" + "".join(f"{'fjm':>12}{'paper':>12}{'error':>12}" for _ in SCHEMES)
+    head = f"{'metric':<24}" + "".join(f"{LABELS[s]:>36}" for s in PAPER)
+    sub = f"{'':<24}" + "".join(f"{'fjm':>12}{'paper':>12}{'error':>12}" for _ in PAPER)
     rows += [head, sub, "-" * len(sub)]
     for key, name, spec in (("rise_time_s", "rise time (s)", ".3f"),
                             ("settling_time_s", "settling time 5 % (s)", ".3f")):
         line = f"{name:<24}"
-        for s in SCHEMES:
+        for s in PAPER:
             ours, theirs = metrics[s][key], paper.TABLE_IV[s][key]
             line += f"{_fmt(ours, spec):>12}{_fmt(theirs, spec):>12}{_rel(ours, theirs):>12}"
         rows.append(line)
     line = f"{'overshoot (%)':<24}"
-    for s in SCHEMES:
+    for s in PAPER:
         ours, theirs = metrics[s]["overshoot_pct"], paper.TABLE_IV[s]["overshoot_pct"]
         err = "-" if ours is None else f"{ours - theirs:+.2f} pt"
         line += f"{_fmt(ours, '.2f'):>12}{theirs:>12.2f}{err:>12}"
     rows.append(line)
     line = f"{'max |deflection| (deg)':<24}"
-    base = metrics["pd_flc"]["max_abs_deflection_deg"]
-    for s in SCHEMES:
+    base = metrics[REF]["max_abs_deflection_deg"]
+    for s in PAPER:
         ours, theirs = metrics[s]["max_abs_deflection_deg"], paper.TABLE_IV[s]["max_abs_deflection_deg"]
-        if s == "pd_flc":
+        if s == REF:
             claim = _fmt(theirs, ".1f")
             err = _rel(ours, theirs)
         else:
@@ -85,7 +89,7 @@ def table(metrics: dict) -> str:
     rows.append(line)
     for i in range(3):
         line = f"{f'mode {i + 1} freq (Hz)':<24}"
-        for s in SCHEMES:
+        for s in PAPER:
             ours = metrics[s]["modes"][i]["freq_hz"]
             theirs = paper.TABLE_IV[s]["modes"][i][0]
             err = "-" if ours is None or theirs is None else f"{ours - theirs:+.2f} Hz"
@@ -93,12 +97,12 @@ def table(metrics: dict) -> str:
         rows.append(line)
     for i in range(3):
         line = f"{f'mode {i + 1} level (dB)':<24}"
-        for s in SCHEMES:
+        for s in PAPER:
             ours = metrics[s]["modes"][i]["magnitude_db"]
             theirs = paper.TABLE_IV[s]["modes"][i][1]
-            ref_o = metrics["pd_flc"]["modes"][i]["magnitude_db"]
-            ref_t = paper.TABLE_IV["pd_flc"]["modes"][i][1]
-            if s == "pd_flc" or ours is None or ref_o is None:
+            ref_o = metrics[REF]["modes"][i]["magnitude_db"]
+            ref_t = paper.TABLE_IV[REF]["modes"][i][1]
+            if s == REF or ours is None or ref_o is None:
                 err = "-"
             else:
                 err = f"{(ours - ref_o) - (theirs - ref_t):+.1f} dB"
@@ -144,7 +148,7 @@ def write_figures(runs: dict[str, Run], out: pathlib.Path, metrics: dict | None 
         f, p = deflection_psd(r.t, r.alpha)
         plot_psd(ax, f, p, LABELS[s], (metrics or {}).get(s, {}).get("modes", ()))
         curves.append(shown(f, p))
-    mark_frequencies(ax, [fr for fr, _ in paper.TABLE_IV["pd_flc"]["modes"]], "paper's PD-FLC modes")
+    mark_frequencies(ax, [fr for fr, _ in paper.TABLE_IV[REF]["modes"]], "paper's PD-FLC modes")
     finish_psd(ax, curves, "Power spectral density of deflection (cf. Fig. 9)")
     fig.tight_layout()
     paths.append(out / "deflection_psd.png")

@@ -3,7 +3,7 @@
 The graph is PD-FLC-FLC with the ZVDD shaper in front of the PD-FLC (every node type; the
 shaper's kill is where the stalls of docs/interfaces.md, "Faults", were seen most), at
 :data:`RATE_HZ` in real time, following a +-:data:`STEP_DEG` square wave. It is started node by node with
-``fjm run``'s arguments and the transport's environment (:func:`fjm_control.tools.run.ros_env`);
+``fjm run``'s arguments and the transport's environment (:func:`fjm_control.deploy.environment.ros_env`);
 after ``startup_s`` and a steady ``lead_s`` (:class:`StallSpec`) it ``kill -9``s one
 node of :data:`VICTIMS` in turn, restarts it ``down_s`` later and lets it run ``up_s``, then
 stops the graph (the plant last) so that the plant writes its ``stats_file``. No probe joins the
@@ -52,23 +52,29 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
+from fjm_control.core import schemes
 from fjm_control.core.graph import SAMPLE_READERS
 from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
 from fjm_plant_sim.stats import GAP_S
 from fjm_control.ros import lifeline
 from fjm_control.ros.entry import stop_signals_held
-from fjm_control.tools.logdirs import new_dir
-from fjm_control.tools.shm import clean_shm, shm_entries
-from fjm_control.tools.run import (TRANSPORTS, RunSpec, command, node_args, realtime_choice, realtime_env,
-                                   ros_env, stop_all)
+from fjm_control.deploy.logdirs import new_dir
+from fjm_control.deploy.shm import clean_shm, shm_entries
+from fjm_control.deploy.environment import TRANSPORTS, realtime_choice, realtime_env, ros_env
+from fjm_control.deploy.spec import RunSpec, resolve
+from fjm_control.deploy.processes import command, stop_all
+from fjm_control.deploy.plan import node_args
 
-SCHEME = "pd_flc_flc"
+SCHEME = "stall_graph"
+RECORD = schemes.Scheme(SCHEME, "every node", schemes.CONTROLLERS, True, 6.0, config="pd_flc_flc.yaml")
+"""The stall run's graph: every node of the package, PD-FLC on the shaped reference with the
+non-collocated FLC summed (its delay margin, 6 ms at 1 kHz, is checked with the others')."""
 VICTIMS = ("mixer", "zvdd_shaper", "pd_flc", "nc_flc", "reference")
 """Killed in this order, round and round (a command-stream node first: its designed loss shows
 that commands flowed before the first kill). Never the plant: its log is the measurement."""
 STREAM_VICTIMS = ("pd_flc", "mixer")
 """Nodes whose loss stops the plant's command stream by design (docs/interfaces.md, "Faults")."""
-NODES = ("plant_sim", "reference", "zvdd_shaper", "pd_flc", "nc_flc", "mixer")
+NODES = RECORD.nodes
 STALL_S = 0.05
 """s: a gap longer than this is a stall (the issue's target: none after 20 kills)."""
 RATE_HZ = 500.0
@@ -256,13 +262,15 @@ class KillGraph:
 
     def __init__(self, spec: StallSpec, logdir: pathlib.Path) -> None:
         self.logdir = logdir
-        self.run_spec = RunSpec(SCHEME, spec.planned_s, extra_params=(params_file(logdir / "stalls.yaml", spec),),
-                                rate_hz=spec.rate_hz, transport=spec.transport)
+        schemes.register(RECORD)
+        self.run_spec = resolve(RunSpec(SCHEME, spec.planned_s,
+                                        extra_params=(params_file(logdir / "stalls.yaml", spec),),
+                                        rate_hz=spec.rate_hz, transport=spec.transport))
         self.env = ros_env(spec.transport)
         self.env["ROS_LOG_DIR"] = str(logdir / "ros")
         self.realtime, _ = realtime_choice(None, False)
         readers = sum(n in SAMPLE_READERS for n in NODES) + 1
-        self.overrides = {"plant_sim": {"wait_for_subscribers": str(readers)}}
+        self.overrides = {"plant_sim": {"wait_for_subscribers": readers}}
         self.procs: dict[str, subprocess.Popen] = {}
         self.starts: dict[str, int] = {}
 
@@ -373,7 +381,7 @@ def measure(spec: StallSpec, step: Callable[[float], object] = lambda s: None,
 
 
 def bench_stalls(kills: int, step: Callable[[float], object] = lambda s: None) -> dict:
-    """Every transport of :data:`fjm_control.tools.run.TRANSPORTS` in turn, ``kills`` kills each,
+    """Every transport of :data:`fjm_control.deploy.environment.TRANSPORTS` in turn, ``kills`` kills each,
     shared memory first: ``{transport: measure(...)}``."""
     return {t: measure(StallSpec(t, kills), step) for t in sorted(TRANSPORTS, key=lambda t: t != "shm")}
 

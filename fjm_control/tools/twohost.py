@@ -45,7 +45,8 @@ def check_address(text: str, what: str) -> str:
 
 def _timing() -> tuple[ET.Element, ET.Element]:
     """The discovery and heartbeat elements of ``config/fastdds.xml``."""
-    from fjm_control.tools.run import PROFILE, config_file
+    from fjm_control.deploy.environment import PROFILE
+    from fjm_control.deploy.files import config_file
 
     profiles = ET.parse(config_file(PROFILE, ".xml")).getroot().find(f"{{{_NS}}}profiles")
     discovery = profiles.find(f"{{{_NS}}}participant/{{{_NS}}}rtps/{{{_NS}}}builtin/{{{_NS}}}discovery_config")

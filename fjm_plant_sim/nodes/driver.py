@@ -30,47 +30,52 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fjm_control.core.cdr import JointStateData, decode_joint_state
-from fjm_control.core.messages import BadMessage, read_command, read_stamp
+from fjm_control.core.cdr import JointStateData
+from fjm_control.core.messages import read_command
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.ros.messages import BadInputCounter, fill_sample, sample_message
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
-from fjm_control.core.params import check, spec
+from fjm_control.ros.protocol import FjmNode
+from fjm_control.core.params import check, declared_names, spec
 
 from fjm_plant_sim.device import Device, DeviceError, State, device_classes, device_names
+from fjm_plant_sim.rig import CommandIntake, RigConfig, SampleGrid, readers_ready
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import STALE, SentSamples, latency_warning_spec, max_command_age_spec
+from fjm_plant_sim.stats import SentSamples
 
 SUCCESS = TransitionCallbackReturn.SUCCESS
 FAILURE = TransitionCallbackReturn.FAILURE
 
 
 @dataclasses.dataclass(frozen=True)
-class DriverConfig:
-    """Parameters of ``fjm_driver``; structural, so read-only. The device's own are ``device.*``."""
+class DriverConfig(RigConfig):
+    """Parameters of ``fjm_driver``: the loop's (:class:`fjm_plant_sim.rig.RigConfig`), with the
+    clamp of the SRV02's DAQ (10 V) as its default, and the driver's; structural, so read-only.
+    The device's own are ``device.*``."""
 
-    device: str = spec("sim", choices=device_names(), read_only=True,
-                       doc="device class: DEVICES or the fjm.devices entry points")
-    rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="sample rate")
     voltage_limit: float = spec(10.0, 0.0, 1e6, unit="V", read_only=True,
                                 doc="clamp on the applied voltage; 0 = none (simulated devices only)")
-    command_timeout: float = spec(0.003, 1e-4, 1.0, unit="s", read_only=True,
-                                  doc="watchdog: a command older than this applies 0 V")
-    hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
-                                doc="|hub angle| beyond this latches 0 V until /fjm/reset; "
-                                    "0 = off (simulated devices only)")
+    device: str = spec("sim", choices=device_names(), read_only=True,
+                       doc="device class: DEVICES or the fjm.devices entry points")
     autostart: bool = spec(True, choices=(False, True), read_only=True,
                            doc="configure and activate at start-up")
-    latency_warning: float = latency_warning_spec()
-    max_command_age: float = max_command_age_spec()
 
     def __post_init__(self) -> None:
         check(self)
 
 
-class DriverNode(LifecycleNode):
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares: its own and the ``device.*`` of the device that
+    ``overrides`` name (``device``; default ``sim``)."""
+    name = str((overrides if overrides is not None else {}).get("device", DriverConfig.device))
+    cls = device_classes().get(name)
+    device = declared_names(cls.Config, prefix="device.") if cls is not None else frozenset()
+    return declared_names(DriverConfig) | device
+
+
+class DriverNode(LifecycleNode, FjmNode):
     """The driver template; ``device_cls``/``guard_cls`` replace the configured device and guard."""
 
     def __init__(self, device_cls: type[Device] | None = None, guard_cls: type[Guard] = Guard) -> None:
@@ -84,10 +89,10 @@ class DriverNode(LifecycleNode):
         self.bad = BadInputCounter(self)
         self.sent = SentSamples(c.latency_warning, max_age=c.max_command_age)
         self._msg = sample_message()
-        self._last_ns = -1
-        self._epoch: tuple[int, float] | None = None
+        self.grid = SampleGrid(int(round(1e9 / c.rate_hz)))
+        self.intake: CommandIntake | None = None
         self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
-        loop_reader(self, JointState, VOLTAGE_CMD, self.on_command, raw=True)
+        self.cmd_sub = loop_reader(self, JointState, VOLTAGE_CMD, self.on_command, raw=True)
         self.create_service(Trigger, RESET, self.on_reset)
         self.timer = self.create_timer(self.period, self.tick)
         self.timer.cancel()
@@ -120,6 +125,7 @@ class DriverNode(LifecycleNode):
                 pass
             return FAILURE
         self.core = DriverCore(device, guard)
+        self.intake = CommandIntake(self.core, self.sent, parse=self.parse_command)
         c = self.config
         self.get_logger().info(
             f"configured: device {type(device).__name__}, {c.rate_hz:g} Hz, clamp {c.voltage_limit:g} V, "
@@ -128,7 +134,7 @@ class DriverNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.core.idle()
-        self._epoch = (self.get_clock().now().nanoseconds, time.monotonic())
+        self.grid = SampleGrid(self.grid.dt_ns)
         self.timer.reset()
         return super().on_activate(state)
 
@@ -169,29 +175,15 @@ class DriverNode(LifecycleNode):
         return read_command(msg)
 
     def on_command(self, data: bytes) -> None:
-        """A command, as its serialised bytes."""
-        try:
-            msg = decode_joint_state(data)
-            v = self.parse_command(msg)
-        except BadMessage as exc:
-            self.bad(str(exc))
+        """A command, as its serialised bytes, through the intake plant_sim's commands pass."""
+        intake = self.intake
+        if intake is None:
             return
-        if self.core is None:
-            return
-        now = time.monotonic()
-        try:
-            ns = read_stamp(msg.header.stamp)
-        except BadMessage as exc:
-            self.bad(str(exc))
-            return
-        latency = self.sent.answered(ns, now)
-        if self.sent.late(latency):
-            self.get_logger().warning(self.sent.message(latency), throttle_duration_sec=1.0)
-        why = self.sent.stale(ns, latency)
-        if why is not None:
-            self.bad(STALE, why)
-            return
-        self.core.command(v, now)
+        taken = intake.take(data, time.monotonic())
+        if taken.late is not None:
+            self.get_logger().warning(taken.late, throttle_duration_sec=1.0)
+        if taken.refused is not None:
+            self.bad(*taken.refused)
 
     def sources_quiet(self) -> bool:
         """No command newer than ``command_timeout`` (or no device): the watchdog applies 0 V
@@ -206,13 +198,6 @@ class DriverNode(LifecycleNode):
         self.get_logger().warning(response.message)
         return response
 
-    def stamp_now(self) -> int:
-        """Sampling instant (ns, ROS time base), from the steady clock: never goes backwards."""
-        ros0, mono0 = self._epoch
-        ns = max(ros0 + int((time.monotonic() - mono0) * 1e9), self._last_ns + 1)
-        self._last_ns = ns
-        return ns
-
     def make_message(self, ns: int, state: State, held: float) -> JointState:
         """The sample message: names [hub, deflection], effort = [held V, 0]."""
         return fill_sample(self._msg, ns, state, held)
@@ -222,16 +207,22 @@ class DriverNode(LifecycleNode):
         if core is None:
             return
         try:
-            ns = self.stamp_now()
+            if not self.grid.started:
+                if not readers_ready(self.config.wait_for_subscribers, self.pub.get_subscription_count(),
+                                     self.cmd_sub.get_publisher_count()):
+                    return
+                self.grid.start(self.get_clock().now().nanoseconds, time.monotonic())
+            k, skipped = self.grid.take(time.monotonic())
+            if skipped:
+                core.device.elapse(skipped)
+            ns = self.grid.stamp(k)
             state, held = core.sample()
-            if not all(-math.inf < v < math.inf for v in state):
-                raise DeviceError(f"non-finite reading {state}")
             msg = self.make_message(ns, state, held)
             now = time.monotonic()
-            core.published(now)
+            core.published(now, ns)
             self.sent.published(ns, now)
             self.pub.publish(msg)
-            core.actuate(time.monotonic())
+            core.actuate(time.monotonic(), self.grid.stamp(k + 1))
             if core.watchdog_tripped:
                 self.get_logger().warning(core.trips.message(), throttle_duration_sec=1.0)
         except Exception as exc:

@@ -44,34 +44,32 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from fjm_control.core.cdr import decode_joint_state, pack_sample
-from fjm_control.core.messages import BadMessage, check_answer_stamp, read_command, read_stamp
+from fjm_control.core.cdr import pack_sample
+from fjm_control.core.messages import BadMessage
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.ros.hop_trace import HopTrace
 from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
 from fjm_control.ros.spin import run_node
-from fjm_control.core.params import check, spec, specs
+from fjm_control.ros.protocol import FjmNode
+from fjm_control.core.defaults import PROFILE
+from fjm_control.core.params import check, declared_names, spec, specs
 
 from fjm_plant_sim.clock import SampleClock
 from fjm_plant_sim.device import SimulatedDevice, SimulatedDeviceConfig, State
-from fjm_plant_sim.model import PROFILES, profile
+from fjm_plant_sim.model import PROFILES, profile as plant_profile
+from fjm_plant_sim.rig import CommandIntake, RigConfig, SampleGrid, readers_ready
 from fjm_plant_sim.safety import RESET, DriverCore, Guard, hub_trip_message
-from fjm_plant_sim.stats import STALE, LoopStats, latency_warning_spec, max_command_age_spec, write_series
+from fjm_plant_sim.stats import LoopStats, write_series
 
 
 @dataclasses.dataclass(frozen=True)
-class PlantSimConfig:
-    """Parameters of ``plant_sim``; all structural, so read-only."""
+class PlantSimConfig(RigConfig):
+    """Parameters of ``plant_sim``: the loop's (:class:`fjm_plant_sim.rig.RigConfig`) and the
+    simulator's; all structural, so read-only."""
 
-    profile: str = spec("paper", choices=tuple(PROFILES), read_only=True, doc="plant profile")
-    rate_hz: float = spec(1000.0, 1.0, 20000.0, unit="Hz", read_only=True, doc="sample rate")
-    voltage_limit: float = spec(0.0, 0.0, 1e6, unit="V", read_only=True,
-                                doc="clamp on the applied voltage; default and 0: the profile's "
-                                    "(10 V srv02, none paper)")
-    command_timeout: float = spec(0.003, 1e-4, 10.0, unit="s", read_only=True,
-                                  doc="real-time watchdog: older commands apply 0 V")
+    profile: str = spec(PROFILE, choices=tuple(PROFILES), read_only=True, doc="plant profile")
     lockstep: bool = spec(False, read_only=True, choices=(False, True),
                           doc="advance only on the command of each sample")
     lockstep_timeout: float = spec(1.0, 1e-3, 600.0, unit="s", read_only=True,
@@ -88,26 +86,23 @@ class PlantSimConfig:
     sample_clock: str = spec("thread", choices=("thread", "timer"), read_only=True,
                              doc="real-time sample clock: its own thread on absolute deadlines, "
                                  "or an rclpy timer on the executor")
-    wait_for_subscribers: int = spec(0, 0, 1000, read_only=True,
-                                     doc="hold sample 0 until this many readers (and a command "
-                                         "source) are matched")
-    hub_limit_deg: float = spec(90.0, 0.0, 1e6, unit="deg", read_only=True,
-                                doc="|hub angle| beyond this latches 0 V until /fjm/reset; 0 = off")
-    latency_warning: float = latency_warning_spec()
-    max_command_age: float = max_command_age_spec()
 
     def __post_init__(self) -> None:
         check(self)
 
 
-class PlantSimNode(Node):
+def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
+    """Every parameter the node declares."""
+    return declared_names(PlantSimConfig) | {"stats_file"}
+
+
+class PlantSimNode(Node, FjmNode):
     """The simulated plant behind the driver's loop; see the module docstring."""
 
     def __init__(self) -> None:
         super().__init__("plant_sim")
         c = declare_config(self, PlantSimConfig(), skip=("voltage_limit",))
-        prof = profile(c.profile)
-        c = declare_config(self, dataclasses.replace(c, voltage_limit=prof.voltage_limit or 0.0),
+        c = declare_config(self, dataclasses.replace(c, voltage_limit=plant_profile(c.profile).voltage_limit or 0.0),
                            skip=tuple(n for n in specs(c) if n != "voltage_limit"))
         self.config = c
         self.dt = 1.0 / c.rate_hz
@@ -124,6 +119,7 @@ class PlantSimNode(Node):
         self.trace = HopTrace("plant_sim")
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
+        self.intake = CommandIntake(self.core, self.stats.sent, self.stats.answered, start_ns=lambda: self.loop.t0_ns)
         self.cmd_sub = loop_reader(self, JointState, VOLTAGE_CMD, self.on_command, raw=True)
         self.create_service(Trigger, RESET, self.on_reset)
         self.loop: RealTimeLoop | LockStepLoop = (LockStepLoop if c.lockstep else RealTimeLoop)(self)
@@ -145,8 +141,8 @@ class PlantSimNode(Node):
 
     def readers_ready(self) -> bool:
         """``wait_for_subscribers`` readers matched and, when waiting at all, a command source."""
-        n = self.config.wait_for_subscribers
-        return n == 0 or (self.pub.get_subscription_count() >= n and self.cmd_sub.get_publisher_count() >= 1)
+        return readers_ready(self.config.wait_for_subscribers, self.pub.get_subscription_count(),
+                             self.cmd_sub.get_publisher_count())
 
     def publish(self, ns: int, state: State, held: float) -> None:
         """Send the sample stamped ``ns`` (ns): ``state`` (rad, rad/s), ``held`` (V) in ``effort[0]``."""
@@ -171,15 +167,9 @@ class PlantSimNode(Node):
     def on_command(self, data: bytes) -> None:
         """A command, as its serialised bytes."""
         t_in = time.monotonic_ns() if self.trace.on else 0
-        try:
-            msg = decode_joint_state(data)
-            volts = read_command(msg)
-            ns = read_stamp(msg.header.stamp)
-            if self.trace.on:
-                self.trace.mark_at(self._marks[0], ns, t_in)
-            self.loop.on_command(ns, volts)
-        except BadMessage as exc:
-            self.bad(str(exc))
+        ns = self.loop.on_command(data)
+        if self.trace.on and ns is not None:
+            self.trace.mark_at(self._marks[0], ns, t_in)
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         response.success, response.message = self.core.reset()
@@ -240,46 +230,38 @@ class RealTimeLoop(_Loop):
 
     def __init__(self, node: PlantSimNode) -> None:
         super().__init__(node, None)
-        self.t0_mono = 0.0
+        self.grid = SampleGrid(node.dt_ns)
         self.clock: SampleClock | None = None
         if node.config.sample_clock == "thread":
             self._starter = node.create_timer(0.01, self.start_clock, clock=self.steady)
         else:
             node.create_timer(node.dt, self.tick, clock=self.steady)
 
-    def on_command(self, ns: int, volts: float) -> None:
-        """A command answering the sample stamped ``ns``; BadMessage unless it answers a sample
-        published and not older than the newest command's."""
-        cmd = self.core.newest
-        check_answer_stamp(ns, cmd[2] if cmd is not None else self.t0_ns, self.node.stats.newest_ns())
-        now = time.monotonic()
-        sent = self.node.stats.sent
-        latency = self.node.stats.answered(ns, now)
-        if sent.late(latency):
-            self.node.get_logger().warning(sent.message(latency), throttle_duration_sec=1.0)
-        why = sent.stale(ns, latency)
-        if why is not None:
-            self.node.bad(STALE, why)
-            return
-        self.core.command(volts, now, ns)
+    def on_command(self, data: bytes) -> int | None:
+        """A command's serialised bytes, through the intake; its stamp (ns, None: unreadable)."""
+        node = self.node
+        taken = node.intake.take(data, time.monotonic())
+        if taken.late is not None:
+            node.get_logger().warning(taken.late, throttle_duration_sec=1.0)
+        if taken.refused is not None:
+            node.bad(*taken.refused)
+        return taken.stamp_ns
 
     def tick(self) -> None:
         if self.finished:
             return
-        node, core = self.node, self.core
+        node, core, grid = self.node, self.core, self.grid
         now = time.monotonic()
-        if self.t0_ns is None:
+        if not grid.started:
             if not node.readers_ready():
                 return
-            self.t0_ns = node.get_clock().now().nanoseconds
-            self.t0_mono = now
+            grid.start(node.get_clock().now().nanoseconds, now)
+            self.t0_ns = grid.t0_ns
         on_time = self.stamp_ns(self.k - 1)
-        k = max(self.k, int((now - self.t0_mono) / node.dt))
-        if self.n_samples is not None:
-            k = min(k, self.n_samples - 1)
-        if k > self.k:
-            core.device.elapse(k - self.k)
-            node.stats.counts["skipped_periods"] += k - self.k
+        k, skipped = grid.take(now, self.n_samples - 1 if self.n_samples is not None else None)
+        if skipped:
+            core.device.elapse(skipped)
+            node.stats.counts["skipped_periods"] += skipped
         ns = self.stamp_ns(k)
         node.stats.ticked(now, ns)
         state, held = core.sample()
@@ -340,9 +322,17 @@ class LockStepLoop(_Loop):
         self._sample = self.core.sample()
         self.publish()
 
-    def on_command(self, ns: int, volts: float) -> None:
+    def on_command(self, data: bytes) -> int | None:
+        """A command's serialised bytes: the one answering the waiting sample advances the plant
+        (in lock-step every command is on time); its stamp (ns, None: unreadable)."""
+        try:
+            volts, ns = self.node.intake.decode(data)
+        except BadMessage as exc:
+            self.node.bad(str(exc))
+            return None
         if self._started and ns == self.stamp_ns(self.k) and not self.finished:
             self.advance(volts)
+        return ns
 
     def advance(self, volts: float) -> None:
         """Hold ``volts`` (guarded) over one period, then publish the next sample."""

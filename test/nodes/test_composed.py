@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fjm_control.tools import run as fjm_run
+from fjm_control.deploy.session import run as run_graph
+from fjm_control.deploy.spec import RunSpec
+from fjm_control.deploy.environment import PUBLICATION_ENV
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.offline.closed_loop import simulate
 
@@ -16,8 +18,8 @@ from rosgraph import env_for, new_domain
 def test_composed_lockstep_equals_the_offline_loop(scheme, tmp_path, monkeypatch):
     for k, v in env_for(new_domain(), tmp_path).items():
         monkeypatch.setenv(k, v)
-    monkeypatch.delenv(fjm_run.PUBLICATION_ENV, raising=False)
-    res = fjm_run.run(fjm_run.RunSpec(scheme, 2.0, True, out=tmp_path, composed=True), log=lambda s: None)
+    monkeypatch.delenv(PUBLICATION_ENV, raising=False)
+    res = run_graph(RunSpec(scheme, 2.0, True, out=tmp_path, composed=True), log=lambda s: None)
     rec = np.load(tmp_path / f"{scheme}.npz")
     k = rec["stamp_ns"] // 1_000_000
     assert (rec["stamp_ns"] % 1_000_000 == 0).all() and (np.diff(k) > 0).all() and k.min() >= 0 and k.max() <= 2000

@@ -31,7 +31,7 @@ import time
 
 import psutil
 import pytest
-from fjm_control.tools.shm import shm_in_use
+from fjm_control.deploy.shm import shm_in_use
 from rosgraph import BIN, CLEAN_EXITS, STOP_S, Probe, env_for, new_domain, stop_processes, udp_env
 
 

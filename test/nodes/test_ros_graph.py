@@ -12,9 +12,14 @@ import pytest
 from rosgraph import BIN, Probe, env_for, processes
 
 from fjm_control.core.mixer import MixerConfig
-from fjm_control.tools import run as fjm_run
+from fjm_control.deploy.session import run as run_graph
+from fjm_control.deploy.spec import RunSpec
+from fjm_control.deploy.results import ShortRun
+from fjm_control.deploy.files import config_file
+from fjm_control.deploy.environment import ros_env
 from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
-from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core.schemes import PAPER as SCHEMES
+from fjm_control.offline.closed_loop import simulate
 from fjm_control.offline.delay_margin import delay_margin
 from fjm_plant_sim.stats import STALE, series_file
 
@@ -29,7 +34,7 @@ LOCKSTEP_S = 2.0
 
 @pytest.mark.parametrize("scheme", SCHEMES)
 def test_lockstep_run_equals_the_offline_loop(scheme, domain, tmp_path):
-    res = fjm_run.run(fjm_run.RunSpec(scheme, LOCKSTEP_S, True, out=tmp_path), log=lambda s: None)
+    res = run_graph(RunSpec(scheme, LOCKSTEP_S, True, out=tmp_path), log=lambda s: None)
     rec = np.load(tmp_path / f"{scheme}.npz")
     k = rec["stamp_ns"] // 1_000_000
     n = int(LOCKSTEP_S * 1000) + 1
@@ -54,17 +59,17 @@ applied: the real-time tests judge which voltages are applied, not how soon."""
 
 def realtime_bag(scheme, tmp_path, duration=1.0, params=None):
     """A real-time run at :data:`RATE_HZ` recorded by the recorder node; its bag and the plant's
-    statistics. A run cut short by a stop of the plant's loop (:class:`fjm_run.ShortRun`: seen
+    statistics. A run cut short by a stop of the plant's loop (:class:`ShortRun`: seen
     once, 3.2 s, on a loaded machine) is judged all the same, on what the bag holds."""
     from fjm_control.io.bag import read_bag
 
     overlay = tmp_path / "loaded.yaml"
     overlay.write_text(LOADED)
-    spec = fjm_run.RunSpec(scheme, duration, params=params, out=tmp_path / "run", rate_hz=RATE_HZ,
+    spec = RunSpec(scheme, duration, params=params, out=tmp_path / "run", rate_hz=RATE_HZ,
                            bag=tmp_path / "bag", extra_params=(overlay,))
     try:
-        plant = fjm_run.run(spec, log=lambda s: None)["run"]["plant"]
-    except fjm_run.ShortRun as short:
+        plant = run_graph(spec, log=lambda s: None)["run"]["plant"]
+    except ShortRun as short:
         plant = short.plant
     assert plant is not None, "the plant wrote no statistics"
     return read_bag(tmp_path / "bag"), plant
@@ -139,8 +144,8 @@ def test_realtime_run_applies_only_commanded_voltages_and_the_mixer_sums_its_inp
 def test_mixer_drops_an_input_that_never_speaks(domain, tmp_path):
     """With a ghost input that never publishes, the mixer still outputs: pd_flc's answer alone."""
     params = tmp_path / "ghost.yaml"
-    text = fjm_run.config_file("pd_flc").read_text().replace("inputs: [pd_flc]", "inputs: [pd_flc, ghost]")
-    assert text != fjm_run.config_file("pd_flc").read_text()
+    text = config_file("pd_flc").read_text().replace("inputs: [pd_flc]", "inputs: [pd_flc, ghost]")
+    assert text != config_file("pd_flc").read_text()
     params.write_text(text)
     b, _ = realtime_bag("pd_flc", tmp_path, params=params)
     assert len(b.voltage_cmd) > 0
@@ -317,17 +322,17 @@ def test_the_transport_choice_reaches_the_nodes_environment_and_nothing_else(mon
     profile says); without the option a profile the caller named is kept, with its range."""
     monkeypatch.delenv("FASTDDS_DEFAULT_PROFILES_FILE", raising=False)
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    udp = fjm_run.ros_env("udp")
+    udp = ros_env("udp")
     assert udp["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds_udp_loopback.xml")
     assert udp["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"
-    assert fjm_run.ros_env() == udp
+    assert ros_env() == udp
     monkeypatch.setenv("FASTDDS_DEFAULT_PROFILES_FILE", "/site/profile.xml")
-    assert fjm_run.ros_env()["FASTDDS_DEFAULT_PROFILES_FILE"] == "/site/profile.xml"
-    assert fjm_run.ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert ros_env()["FASTDDS_DEFAULT_PROFILES_FILE"] == "/site/profile.xml"
+    assert ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     monkeypatch.delenv("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    assert fjm_run.ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
-    shm = fjm_run.ros_env("shm")
+    assert ros_env()["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    shm = ros_env("shm")
     assert shm["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("config/fastdds.xml")
     assert shm["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     with pytest.raises(ValueError, match="transport must be one of udp, shm"):
-        fjm_run.RunSpec("pd_flc", 1.0, transport="tcp")
+        RunSpec("pd_flc", 1.0, transport="tcp")

@@ -16,7 +16,7 @@ import time
 
 import pytest
 
-from fjm_control.core.graph import sample_readers
+from fjm_control.core import schemes
 from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
 
 from rosgraph import BIN, CLEAN_EXITS, STOP_S, env_for, new_domain
@@ -99,7 +99,7 @@ def test_control_crosses_the_link_and_a_cut_link_leaves_0v_then_fresh_commands_o
             profile.write_text(link_profile(host.address, host.peer))
             envs[name] = env_for(domain, tmp_path / name) | link_env(profile)
         stats = tmp_path / "plant_stats.json"
-        readers = sample_readers(SCHEME) + 2 + 1
+        readers = schemes.get(SCHEME).sample_readers + 2 + 1
         logs = {n: open(tmp_path / f"{n}.log", "w") for n in ("plant_sim", "fjm_run", "probe")}
         procs: dict[str, subprocess.Popen] = {}
         try:

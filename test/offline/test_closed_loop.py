@@ -7,7 +7,8 @@ from fjm_control.core.calibrated import NC_FLC_CALIBRATED, SHAPER_CALIBRATED
 from fjm_control.core.controllers import NC_FLC_LITERAL, NCFLC, PDFLC
 from fjm_control.core.params import replace
 from fjm_control.core.shapers import ShaperConfig, design
-from fjm_control.offline.closed_loop import SCHEMES, simulate
+from fjm_control.core.schemes import PAPER as SCHEMES
+from fjm_control.offline.closed_loop import simulate
 from fjm_plant_sim.model import Plant, profile
 
 NC = replace(NC_FLC_LITERAL, alpha_range=0.3, alpha_rate_range=3.0, voltage_range=100.0)

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.core.schemes import PAPER as SCHEMES
 from fjm_control.offline.delay_margin import (CRITERION, Criterion, delay_margin, margins_ms, nc_lag_effect, near,
                                               passes)
 from fjm_plant_sim.stats import LATENCY_WARNING
@@ -65,3 +65,21 @@ def test_an_nc_term_held_a_few_samples_stays_near_the_one_sample_response():
                                scheme_metrics(ref.t, ref.theta, ref.alpha))
     assert all(ok for *_, ok in rows), rows
     assert 0.0 < abs(rows[0][1]) < abs(rows[-1][1]), "the effect grows with the lag"
+
+
+@pytest.mark.slow
+def test_every_records_delay_margin_is_the_computed_one():
+    """``fjm run`` and the launch files read the margin from the record; ``fjm margins --check``
+    computes it again (the stall graph's record included)."""
+    from fjm_control.tools import stalls
+    from fjm_control.tools.margins import main, margins
+
+    from fjm_control.core import schemes
+
+    schemes.register(stalls.RECORD)
+    try:
+        got = margins((*SCHEMES, stalls.SCHEME))
+        assert {n: m["record_ms"] for n, m in got.items()} == {n: m["computed_ms"] for n, m in got.items()}
+        assert main(["--check"]) == 0
+    finally:
+        schemes.unregister(stalls.SCHEME)

@@ -109,7 +109,7 @@ def test_a_node_that_does_not_stop_has_its_stacks_in_its_log_before_it_is_killed
     """``fjm run``'s stop_all: SIGINT and SIGTERM are only recorded by the entry point's handler,
     so a node stuck after them gets the stacks signal, prints where each thread is, then SIGKILL."""
     from fjm_control.ros import entry
-    from fjm_control.tools.run import stop_all
+    from fjm_control.deploy.processes import stop_all
 
     (tmp_path / "hanging.py").write_text(HANGING_AT_EXIT)
     log = tmp_path / "hanging.log"

@@ -9,7 +9,7 @@ import struct
 import pytest
 
 from fjm_control.ros import realtime, spin
-from fjm_control.tools.run import RT_PROBE_PRIORITY, cpu_latency_choice, realtime_choice
+from fjm_control.deploy.environment import RT_PROBE_PRIORITY, cpu_latency_choice, realtime_choice
 
 
 @pytest.mark.parametrize("text,want", [

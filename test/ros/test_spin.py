@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import rclpy
 
+from fjm_control.ros.protocol import FjmNode
 from fjm_control.ros.spin import spin_nodes
 
 
@@ -18,17 +19,24 @@ def ros():
     rclpy.try_shutdown()
 
 
-def make(nodes, name, **attrs):
-    node = rclpy.create_node(name)
+def make(nodes, name, plain=False, **attrs):
+    """A node that speaks the stop protocol (:class:`FjmNode`) with ``attrs`` set, or a plain
+    rclpy node, which gets the protocol's defaults."""
+    from rclpy.node import Node
+
+    class ProtocolNode(Node, FjmNode):
+        pass
+
+    node = rclpy.create_node(name) if plain else ProtocolNode(name)
     for k, v in attrs.items():
         setattr(node, k, v)
     nodes.append(node)
     return node
 
 
-def test_until_ends_the_loop_and_a_node_without_on_exit_needs_none(ros):
+def test_until_ends_the_loop_and_a_plain_node_gets_the_protocols_defaults(ros):
     calls = []
-    make(ros, "plain")
+    make(ros, "plain", plain=True)
     spin_nodes(ros, [], until=lambda: calls.append(1) or len(calls) == 3, period=0.01)
     assert len(calls) == 3
 
@@ -98,7 +106,7 @@ def test_a_missing_or_unparsable_parameter_file_is_named_and_exits_2(domain, tmp
     assert p.returncode == 2 and "could not be used" in p.stderr and "Traceback" not in p.stderr, p.stderr
 
 
-def test_an_override_that_names_no_parameter_is_warned_with_the_parameters_there_are(domain, tmp_path):
+def test_an_override_that_names_no_parameter_is_an_error_with_the_parameters_there_are(domain, tmp_path):
     import signal
     import subprocess
     import time
@@ -120,7 +128,7 @@ def test_an_override_that_names_no_parameter_is_warned_with_the_parameters_there
         p.send_signal(signal.SIGINT)
         p.wait(timeout=30)
     text = log.read_text()
-    assert "polcy, scheme: no such parameter of mixer" in text, text
+    assert "[ERROR]" in text and "polcy, scheme: no such parameter of mixer" in text, text
     assert "policy" in text.split("its parameters:")[1]
 
 
@@ -138,20 +146,21 @@ class FakePublisher:
 def test_waiting_for_acks_shares_one_budget_and_says_whether_all_came(monkeypatch):
     """Only nodes with ``ack_wait_s`` wait; a reader that never acknowledges costs the rest of
     the wait, not a wait per publisher."""
-    from types import SimpleNamespace
-
     from fjm_control.ros import spin
+
+    class Acked(FjmNode):
+        def __init__(self, publishers, ack_wait_s=None):
+            self.publishers, self.ack_wait_s = publishers, ack_wait_s
 
     clock = [100.0]
     monkeypatch.setattr(spin.time, "monotonic", lambda: clock[0])
     fast, dead, late = FakePublisher(0.1, clock), FakePublisher(1e9, clock), FakePublisher(0.1, clock)
     other = FakePublisher(0.1, clock)
-    nodes = [SimpleNamespace(publishers=[fast, dead], ack_wait_s=2.0), SimpleNamespace(publishers=[late], ack_wait_s=2.0),
-             SimpleNamespace(publishers=[other])]
+    nodes = [Acked([fast, dead], 2.0), Acked([late], 2.0), Acked([other])]
     assert spin.wait_for_acks(nodes) is False
     assert fast.asked == [pytest.approx(2.0)] and dead.asked == [pytest.approx(1.9)]
     assert late.asked == [pytest.approx(0.0)] and other.asked == [], "a node without ack_wait_s does not wait"
-    assert spin.wait_for_acks([SimpleNamespace(publishers=[FakePublisher(0.1, clock)], ack_wait_s=2.0)]) is True
+    assert spin.wait_for_acks([Acked([FakePublisher(0.1, clock)], 2.0)]) is True
 
 
 def test_a_teardown_that_never_ends_is_cut_short_after_printing_its_stacks():

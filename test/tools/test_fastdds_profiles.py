@@ -8,7 +8,9 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from fjm_control.tools.run import PROFILE, UDP_PROFILE, config_file
+from fjm_control.deploy.environment import PROFILE, UDP_PROFILE
+
+from fjm_control.deploy.files import config_file
 
 NS = {"d": "http://www.eprosima.com"}
 TIMING = ("d:participant/d:rtps/d:builtin/d:discovery_config", "d:data_writer/d:times")

@@ -5,14 +5,14 @@ import contextlib
 
 import pytest
 
-from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.core.schemes import PAPER as SCHEMES
 from fjm_control.offline.delay_margin import CRITERION, delay_margin
 from fjm_control.tools import bench
 from fjm_control.tools.loop_targets import TARGETS, bench_recorded, recorded_table, targets_table
 
 
 def fake_run(offsets):
-    """A stand-in for fjm_control.tools.run.run: each call returns the scheme's offline
+    """A stand-in for fjm_control.deploy.session.run: each call returns the scheme's offline
     one-sample response shifted by the next (overshoot pts, deflection deg) of ``offsets``."""
     calls = []
 
@@ -186,12 +186,13 @@ def test_side_by_side_interleaves_floors_with_configurations_and_prints_them_apa
 def test_a_live_run_cut_short_is_reported_not_raised(monkeypatch, tmp_path):
     """A ``ShortRun`` (the plant's loop never got going) leaves the bench running: the plant's
     figures, no response, and the reason printed under the run's line."""
-    from fjm_control.tools import run as fjm_run
+    from fjm_control.deploy import session as fjm_run
+    from fjm_control.deploy.results import ShortRun
 
     plant = {"rate_hz": None, "samples": 0, "stale_in_control": 0, "late": 0, "skipped_periods": 0}
 
     def short(spec, log=print, progress=None):
-        raise fjm_run.ShortRun(0, tmp_path, plant)
+        raise ShortRun(0, tmp_path, plant)
 
     monkeypatch.setattr(fjm_run, "run", short)
     g = bench._live(1.0, bag=True)

@@ -5,7 +5,7 @@ import sys
 import pytest
 
 from fjm_control.core import paper
-from fjm_control.offline.closed_loop import SCHEMES
+from fjm_control.core.schemes import PAPER as SCHEMES
 from fjm_control.offline.delay_margin import NC_LAGS, delay_margin
 from fjm_control.tools.reproduce import run_all, table
 

@@ -80,7 +80,7 @@ def test_the_nodes_get_the_run_settings_once_and_the_plant_waits_for_every_reade
     assert spec.planned_s == 8.0 + 3.0 + 4 * 6.0
     g = KillGraph(spec, tmp_path)
     assert g.env["FASTDDS_DEFAULT_PROFILES_FILE"].endswith("fastdds_udp_loopback.xml")
-    from fjm_control.tools.run import node_args
+    from fjm_control.deploy.plan import node_args
 
     args = node_args("plant_sim", g.run_spec, tmp_path, g.overrides["plant_sim"])
     sets = [a for a in args if ":=" in a]

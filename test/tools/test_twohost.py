@@ -33,7 +33,8 @@ def test_a_host_profile_binds_udp_to_its_address_and_discovers_itself_and_the_pe
 
 
 def test_a_host_profile_has_the_timing_of_fjms_profile():
-    from fjm_control.tools.run import PROFILE, config_file
+    from fjm_control.deploy.environment import PROFILE
+    from fjm_control.deploy.files import config_file
 
     base = ET.parse(config_file(PROFILE, ".xml")).getroot().find("d:profiles", NS)
     link = ET.fromstring(link_profile("10.0.0.1", "10.0.0.2")).find("d:profiles", NS)

@@ -1,4 +1,4 @@
-"""fjm_control/tools/logdirs.py: one documented place for run directories, pruned, never a live one."""
+"""fjm_control/deploy/logdirs.py: one documented place for run directories, pruned, never a live one."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from fjm_control.tools import logdirs
+from fjm_control.deploy import logdirs
 
 
 def test_the_root_follows_ros_log_directory_rules(tmp_path):

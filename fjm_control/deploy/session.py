@@ -1,0 +1,299 @@
+"""A run in session: its processes started in order, the response recorded in this process, the
+nodes stopped in order (the plant after its command sources, the recorder last), and its results."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fjm_control.core.graph import EXECUTABLES
+from fjm_control.deploy import logdirs
+from fjm_control.deploy.environment import policy, ros_env
+from fjm_control.deploy.plan import LOCKSTEP_ACK_WAIT_S, composed_args, margin_ms, node_args
+from fjm_control.deploy.processes import command, cpu_seconds, crashed_nodes, node_names, stop_all
+from fjm_control.deploy.results import (MIN_SAMPLES, ShortRun, bad_input, bag_summary, lockstep_faults,
+                                        recorder_tail, recover_bag, response_window, windowed_timing)
+from fjm_control.deploy.shm import shm_entries
+from fjm_control.deploy.spec import Resolved, RunSpec, resolve
+from fjm_control.offline.evaluation import paper_metrics
+from fjm_control.offline.steps import first_step_time
+from fjm_control.ros import lifeline
+from fjm_control.ros.entry import stop_signals_held
+from fjm_control.ros.spin import REPORT_ENV, TEARDOWN_CUT, TEARDOWN_S
+from fjm_plant_sim.stats import series_file
+
+IDLE_READER = "fjm_control.nodes.idle_reader"
+"""The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
+LOCKSTEP_DRAIN_S = 2.0
+"""A lock-step plant exits after its last sample, possibly before this process has taken in the
+last ones still in flight: the record ends only once no sample has come for this long."""
+
+
+@dataclass
+class Recording:
+    """What the plant published, keyed by stamp (ns), and the reference schedule."""
+
+    samples: dict[int, tuple[float, ...]] = field(default_factory=dict)
+    schedule: object | None = None
+    first_ns: int | None = None
+    last_ns: int | None = None
+    added_at: float = 0.0
+    """``time.monotonic()`` of the newest sample taken in."""
+    bad: dict[str, int] = field(default_factory=dict)
+    """Messages refused, by ``"<topic>: <why>"``."""
+
+    def refuse(self, topic: str, why: str) -> None:
+        key = f"{topic}: {why}"
+        self.bad[key] = self.bad.get(key, 0) + 1
+
+    def add(self, ns: int, row: tuple[float, ...]) -> None:
+        self.samples[ns] = row
+        self.added_at = time.monotonic()
+        if self.first_ns is None or ns < self.first_ns:
+            self.first_ns = ns
+        if self.last_ns is None or ns > self.last_ns:
+            self.last_ns = ns
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        keys = sorted(self.samples)
+        return np.array(keys, dtype=np.int64), np.array([self.samples[k] for k in keys])
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+"""Signals that stop ``fjm run`` in order (its nodes one at a time, the plant after its command
+sources, the recorder last, which closes the bag), then end it with :class:`Interrupted`."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """``fjm run`` stopped by ``signum`` (one of :data:`STOP_SIGNALS`), its nodes stopped."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
+    """Record the joint states (by joint name) and the schedule into ``rec`` until ``stop_when(rec)``
+    or ``timeout`` s; a message that cannot be read is counted in ``rec.bad``; ``on_tick(node)``
+    once first, then ``on_tick(None)`` every 0.05 s. Then ``stop()`` stops the graph and returns
+    the names of its nodes, and this process's node is destroyed once they have left its graph
+    (:func:`~fjm_control.ros.spin.wait_gone`), not while they tear down
+    (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), within
+    :func:`~fjm_control.ros.spin.bounded_teardown`. :class:`Interrupted` on one of
+    :data:`STOP_SIGNALS`, after clean-up."""
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from fjm_control.core.cdr import decode_joint_state
+    from fjm_control.core.messages import BadMessage, read_joint_sample, read_schedule, read_stamp
+    from fjm_control.core.topics import JOINT_STATES, REFERENCE
+    from fjm_control.ros.qos import RUN_RECORDER_QOS, SCHEDULE_READER_QOS
+    from fjm_control.ros.spin import bounded_teardown, record_signals, spin_nodes, wait_gone
+
+    rclpy.init(args=["fjm_run"])
+    node = rclpy.create_node("fjm_run_recorder")
+
+    def on_js(data: bytes) -> None:
+        try:
+            msg = decode_joint_state(data)
+            rec.add(read_stamp(msg.header.stamp), read_joint_sample(msg))
+        except BadMessage as exc:
+            rec.refuse(JOINT_STATES, str(exc))
+
+    def on_ref(msg: Float64MultiArray) -> None:
+        try:
+            rec.schedule = read_schedule(msg)
+        except BadMessage as exc:
+            rec.refuse(REFERENCE, str(exc))
+
+    def until() -> bool:
+        on_tick(None)
+        return stop_when(rec) or time.monotonic() - start >= timeout
+
+    node.create_subscription(JointState, JOINT_STATES, on_js, RUN_RECORDER_QOS, raw=True)
+    node.create_subscription(Float64MultiArray, REFERENCE, on_ref, SCHEDULE_READER_QOS)
+    start = time.monotonic()
+    interrupted: list[int] = []
+    old = record_signals(interrupted, STOP_SIGNALS)
+    try:
+        on_tick(node)
+        spin_nodes([node], interrupted, until, period=0.05)
+    finally:
+        try:
+            wait_gone(node, stop())
+        finally:
+            with bounded_teardown():
+                node.destroy_node()
+                rclpy.try_shutdown()
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
+    if interrupted:
+        raise Interrupted(interrupted[0])
+
+
+def _step_time_ns(rec: Recording) -> int | None:
+    return int(round(first_step_time(rec.schedule) * 1e9)) if rec.schedule is not None else None
+
+
+def run(spec: RunSpec | Resolved, log=print, progress=None) -> dict:
+    """Resolve and run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log``
+    takes the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so
+    far. ValueError (nothing started) for what :func:`~fjm_control.deploy.spec.resolve` refuses."""
+    r = spec if isinstance(spec, Resolved) else resolve(spec)
+    spec = r.spec
+    if spec.duration is None:
+        raise ValueError("fjm run needs a duration")
+    scheme, duration, lockstep, out, bag = spec.scheme, spec.duration, spec.lockstep, spec.out, spec.bag
+    idle_readers = spec.idle_readers
+    logdir = out / "logs" if out is not None else logdirs.new_dir("run")
+    logdir.mkdir(parents=True, exist_ok=True)
+    env = ros_env(spec.transport)
+    env.setdefault("ROS_LOG_DIR", str(logdir / "ros"))
+    reports = logdir / "reports"
+    reports.mkdir(exist_ok=True)
+    for stale in reports.glob("*.json"):
+        stale.unlink()
+    env[REPORT_ENV] = str(reports)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_LOG_DIR",
+                                           "FASTDDS_DEFAULT_PROFILES_FILE") if k in env})
+    rec = Recording()
+    procs: dict[str, subprocess.Popen] = {}
+    shm_before = shm_entries()
+    rate = spec.rate
+    pol = policy(spec.realtime, lockstep, spec.cpu_latency, spec.publication, spec.composed, env,
+                 spec.gc_mode, spec.pin)
+    env |= pol.process_env()
+    n_expected = int(round(duration * rate)) + 1
+
+    warm: dict[str, object] = {}
+    names = tuple(n for n in spec.nodes if n != "recorder")
+
+    def spawn(node_handle) -> None:
+        if node_handle is None:
+            if not warm and rec.last_ns is not None and rec.last_ns - rec.first_ns > 1_000_000_000:
+                warm["t"] = time.monotonic()
+                warm["cpu"] = {n: cpu_seconds(p.pid) for n, p in procs.items()}
+            return
+        if procs:
+            return
+        launches = {name: command(name) + node_args(name, r, logdir) for name in names}
+        if spec.composed:
+            launches = {"composed": command("composed") + composed_args(r, logdir, names)}
+        if bag is not None:
+            launches["recorder"] = command("recorder") + node_args("recorder", r, logdir)
+        for i in range(idle_readers):
+            launches[f"idle_reader_{i}"] = [sys.executable, "-m", IDLE_READER]
+        for name, cmd in launches.items():
+            f = open(logdir / f"{name}.log", "w")
+            penv = lifeline.child_env(env if name.startswith("idle_reader")
+                                      else env | pol.node_env(name))
+            # Entry points take SIGINT/SIGTERM once they can (fjm_control/ros/entry.py); the idle
+            # readers are plain modules.
+            with stop_signals_held() if name in EXECUTABLES else contextlib.nullcontext():
+                procs[name] = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=penv,
+                                               start_new_session=True)
+        log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
+            f"nodes {', '.join(procs)}; {pol.describe()}; logs in {logdir}")
+
+    def done(rec: Recording) -> bool:
+        if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed", "recorder")):
+            return True
+        if lockstep:
+            plant = procs.get("plant_sim", procs.get("composed"))
+            if progress is not None:
+                progress(min(duration, len(rec.samples) / rate))
+            quiet = time.monotonic() - rec.added_at > LOCKSTEP_DRAIN_S
+            return len(rec.samples) >= n_expected or (plant.poll() is not None and quiet)
+        step = _step_time_ns(rec)
+        if step is None or rec.last_ns is None:
+            return False
+        if progress is not None:
+            progress(min(duration, max(0.0, (rec.last_ns - step) * 1e-9)))
+        return rec.last_ns >= step + int(duration * 1e9)
+
+    t0 = time.monotonic()
+    cpu: dict[str, float] = {}
+    codes: dict[str, int] = {}
+
+    def stop() -> set[str]:
+        if warm:
+            end = {n: cpu_seconds(p.pid) for n, p in procs.items()}
+            span = time.monotonic() - warm["t"]
+            cpu.update({n: 100.0 * (end[n] - warm["cpu"][n]) / span for n in end
+                        if end[n] is not None and warm["cpu"][n] is not None})
+        clock = procs.get("plant_sim", procs.get("composed"))
+        if lockstep and clock is not None and len(rec.samples) >= n_expected:
+            # It ends by itself after its last sample: no other teardown while its own runs.
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                clock.wait(timeout=LOCKSTEP_ACK_WAIT_S + TEARDOWN_S)
+        recorder = {n: p for n, p in procs.items() if n == "recorder"}
+        # The plant after its command sources, so that its watchdog leaves 0 V applied.
+        codes.update(stop_all({n: p for n, p in procs.items() if n not in ("recorder", "plant_sim")}))
+        codes.update(stop_all({n: p for n, p in procs.items() if n == "plant_sim"}))
+        if recorder:
+            codes.update(stop_all(recorder, grace=30.0))
+        # A killed process says no goodbye: it leaves the graph only when its lease expires.
+        return node_names((n for n, c in codes.items() if c not in (-signal.SIGKILL, TEARDOWN_CUT)), names)
+
+    record(done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
+    wall = time.monotonic() - t0
+    recorder_code = codes.pop("recorder", None)
+    crashed = crashed_nodes(codes, shm_before, log)
+    if crashed:
+        tails = {n: (logdir / f"{n}.log").read_text()[-2000:] for n in crashed}
+        raise RuntimeError(f"nodes exited with errors {crashed}:\n" +
+                           "\n".join(f"--- {n}\n{t}" for n, t in tails.items()))
+    stamps, data = rec.arrays()
+    stats_path = logdir / "plant_stats.json"
+    plant_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None
+    if len(stamps) < MIN_SAMPLES:
+        raise ShortRun(len(stamps), logdir, plant_stats)
+    start, end = response_window(rec.schedule, stamps, duration)
+    if lockstep:
+        faults = lockstep_faults(stamps, n_expected, int(round(1e9 / rate)), plant_stats)
+        if faults:
+            raise RuntimeError(f"the lock-step run is not the offline loop: {'; '.join(faults)}; logs in {logdir}")
+    keep = (stamps >= start) & (stamps < end)
+    if plant_stats is not None:
+        plant_stats = windowed_timing(plant_stats, series_file(str(stats_path)), start, end, 1.0 / rate)
+    t = (stamps[keep] - stamps[keep][0]) * 1e-9
+    x = data[keep]
+    metrics = paper_metrics(scheme, t, x[:, 0], x[:, 1], 1.0 / rate)
+    result = {"schemes": {scheme: metrics},
+              "run": {"mode": "lockstep" if lockstep else "realtime", "samples": int(keep.sum()),
+                      "recorded": int(len(stamps)), "window_ns": [start, end], "wall_s": wall,
+                      "domain_id": int(env["ROS_DOMAIN_ID"]),
+                      "fastdds_profile": env["FASTDDS_DEFAULT_PROFILES_FILE"],
+                      "realtime": {"on": pol.realtime[0], "why": pol.realtime[1], "gc": pol.gc_mode},
+                      "publication": {"mode": pol.publication[0], "why": pol.publication[1]},
+                      "cpu_latency": {"on": pol.cpu_latency[0], "why": pol.cpu_latency[1]},
+                      "logs": str(logdir)}}
+    if lockstep:
+        result["run"]["speed_x_realtime"] = duration / wall
+    result["run"]["cpu_pct"] = cpu
+    result["run"]["delay_margin_ms"] = margin_ms(spec)
+    if plant_stats is not None:
+        result["run"]["plant"] = plant_stats
+    mixer_stats = logdir / "mixer_stats.json"
+    if mixer_stats.exists():
+        result["run"]["mixer"] = json.loads(mixer_stats.read_text())
+    result["run"]["bad_input"] = bad_input(rec.bad, reports)
+    if bag is not None:
+        published = result["run"].get("plant", {}).get("samples")
+        if crashed_nodes({"recorder": recorder_code}, shm_before, log):
+            log(f"fjm run: warning: the recorder exited with {recorder_code}; {recorder_tail(logdir)}")
+            result["run"]["bag"] = recover_bag(bag, published, recorder_code)
+        else:
+            result["run"]["bag"] = bag_summary(bag, published)
+    if out is not None:
+        np.savez(out / f"{scheme}.npz", stamp_ns=stamps, data=data)
+    return result
