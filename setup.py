@@ -10,7 +10,7 @@ EXECUTABLES = runpy.run_path(f"{PACKAGE}/core/graph.py")["EXECUTABLES"]
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=[PACKAGE, *(f"{PACKAGE}.{layer}" for layer in ("core", "offline", "io", "ros", "nodes", "deploy", "tools")),
+    packages=[PACKAGE, *(f"{PACKAGE}.{layer}" for layer in ("core", "offline", "io", "ros", "nodes", "deploy", "tools", "bench")),
               "fjm_plant_sim", "fjm_plant_sim.nodes"],
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

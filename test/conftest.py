@@ -98,6 +98,18 @@ def _fjm_logs(tmp_path_factory):
     os.environ["ROS_LOG_DIR"] = str(tmp_path_factory.mktemp("roslog"))
 
 
+@pytest.fixture(autouse=True)
+def _scheme_registry():
+    """Each test sees the package's schemes: one a test or the bench registers (the stall graph's)
+    is gone after it."""
+    from fjm_control.core import schemes
+
+    before = dict(schemes.SCHEMES)
+    yield
+    schemes.SCHEMES.clear()
+    schemes.SCHEMES.update(before)
+
+
 @pytest.fixture
 def domain(monkeypatch, tmp_path):
     """A private DDS domain for this test, set in the environment the test's processes inherit."""

@@ -1,7 +1,8 @@
 """The layers of the tree: every project import runs from a higher layer to a lower one.
 
 The order is the README's (section Layout): core -> plant model and safety -> offline ->
-io -> ros -> nodes -> tools. Modules below the ROS layer import no ROS package at all.
+io -> ros -> nodes -> deploy -> tools -> bench (measurement, which nothing below imports). Modules
+below the ROS layer import no ROS package at all.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ LAYERS = (
     ("nodes", ("fjm_control.nodes", "fjm_plant_sim.nodes")),
     ("deploy", ("fjm_control.deploy",)),
     ("tools", ("fjm_control.tools",)),
+    ("bench", ("fjm_control.bench",)),
 )
 """Layers from the bottom up, each a set of module prefixes."""
 

@@ -8,6 +8,10 @@ integrated exactly on its piecewise-linear shape: no sampling of the universe.
 When no rule fires the aggregate is empty and its centroid is undefined; the
 engine then returns ``no_fire_output`` (0.0 unless configured), so a
 controller built on it commands zero instead of failing.
+
+One module of about 600 lines: the membership functions, the rule base, the exact centroid of a
+clipped piecewise-linear aggregate and its vectorised form are one engine, each part tested
+against the others and against scikit-fuzzy (test/core/test_fuzzy_oracle.py).
 """
 
 from __future__ import annotations

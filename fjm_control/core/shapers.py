@@ -26,6 +26,10 @@ References
   2009 (damped EI curve fits).
 * "Non-collocated Fuzzy Logic and Input Shaping Control Strategy for Elastic
   Joint Manipulator", eq. (4) (positive ZVDD shaper used by this package).
+
+One module of about 700 lines: the registry is data, and each record's design formula, its
+source and the analysis every consumer runs on it (residual vibration, sensitivity, streaming)
+sit beside it, so that a shaper is added in one place.
 """
 
 from __future__ import annotations

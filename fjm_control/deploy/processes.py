@@ -64,15 +64,16 @@ def _stop_one(p: subprocess.Popen, grace: float) -> int:
     return p.wait()
 
 
-def node_names(procs: Iterable[str], composed: Iterable[str]) -> set[str]:
-    """The ROS node names of ``fjm run``'s processes ``procs``; ``composed``: the nodes the
-    ``composed`` process holds."""
+def node_names(procs: Iterable[str], composed: Iterable[str], named: dict[str, str] | None = None) -> set[str]:
+    """The ROS node names of ``fjm run``'s processes ``procs``: ``composed`` the nodes the
+    ``composed`` process holds, ``named`` the node name of a process not named after its node."""
+    named = named if named is not None else {}
     names: set[str] = set()
     for p in procs:
         if p == "composed":
             names.update(composed)
         else:
-            names.add("idle_reader" if p.startswith("idle_reader") else p)
+            names.add(named.get(p, p))
     return names
 
 

@@ -8,7 +8,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from dataclasses import dataclass, field
 
@@ -30,8 +29,6 @@ from fjm_control.ros.entry import stop_signals_held
 from fjm_control.ros.spin import REPORT_ENV, TEARDOWN_CUT, TEARDOWN_S
 from fjm_plant_sim.stats import series_file
 
-IDLE_READER = "fjm_control.nodes.idle_reader"
-"""The module of a process that only subscribes to the joint states (``fjm bench``: cost of extra readers)."""
 LOCKSTEP_DRAIN_S = 2.0
 """A lock-step plant exits after its last sample, possibly before this process has taken in the
 last ones still in flight: the record ends only once no sample has come for this long."""
@@ -144,16 +141,19 @@ def _step_time_ns(rec: Recording) -> int | None:
     return int(round(first_step_time(rec.schedule) * 1e9)) if rec.schedule is not None else None
 
 
-def run(spec: RunSpec | Resolved, log=print, progress=None) -> dict:
+def run(spec: RunSpec | Resolved, log=print, progress=None,
+        beside: dict[str, tuple[list[str], str]] | None = None) -> dict:
     """Resolve and run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log``
     takes the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so
-    far. ValueError (nothing started) for what :func:`~fjm_control.deploy.spec.resolve` refuses."""
+    far; ``beside`` adds processes that are no node of the scheme, started after it with this
+    process's environment and stopped with its controllers: process name -> (argv, its ROS node's
+    name). ValueError (nothing started) for what :func:`~fjm_control.deploy.spec.resolve` refuses."""
+    beside = beside if beside is not None else {}
     r = spec if isinstance(spec, Resolved) else resolve(spec)
     spec = r.spec
     if spec.duration is None:
         raise ValueError("fjm run needs a duration")
     scheme, duration, lockstep, out, bag = spec.scheme, spec.duration, spec.lockstep, spec.out, spec.bag
-    idle_readers = spec.idle_readers
     logdir = out / "logs" if out is not None else logdirs.new_dir("run")
     logdir.mkdir(parents=True, exist_ok=True)
     env = ros_env(spec.transport)
@@ -190,12 +190,10 @@ def run(spec: RunSpec | Resolved, log=print, progress=None) -> dict:
             launches = {"composed": command("composed") + composed_args(r, logdir, names)}
         if bag is not None:
             launches["recorder"] = command("recorder") + node_args("recorder", r, logdir)
-        for i in range(idle_readers):
-            launches[f"idle_reader_{i}"] = [sys.executable, "-m", IDLE_READER]
+        launches |= {name: argv for name, (argv, _) in beside.items()}
         for name, cmd in launches.items():
             f = open(logdir / f"{name}.log", "w")
-            penv = lifeline.child_env(env if name.startswith("idle_reader")
-                                      else env | pol.node_env(name))
+            penv = lifeline.child_env(env if name in beside else env | pol.node_env(name))
             # Entry points take SIGINT/SIGTERM once they can (fjm_control/ros/entry.py); the idle
             # readers are plain modules.
             with stop_signals_held() if name in EXECUTABLES else contextlib.nullcontext():
@@ -242,7 +240,8 @@ def run(spec: RunSpec | Resolved, log=print, progress=None) -> dict:
         if recorder:
             codes.update(stop_all(recorder, grace=30.0))
         # A killed process says no goodbye: it leaves the graph only when its lease expires.
-        return node_names((n for n, c in codes.items() if c not in (-signal.SIGKILL, TEARDOWN_CUT)), names)
+        return node_names((n for n, c in codes.items() if c not in (-signal.SIGKILL, TEARDOWN_CUT)), names,
+                          {p: node for p, (_, node) in beside.items()})
 
     record(done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
     wall = time.monotonic() - t0

@@ -26,8 +26,7 @@ class RunSpec:
     ``params``: a parameter file in place of the scheme's; ``rate_hz`` overrides the sample rate
     (default :data:`~fjm_control.core.defaults.RATE_HZ`); ``bag`` also records every topic with the
     ``recorder`` node into that new rosbag2 directory; ``composed`` runs the scheme's nodes in one
-    process; ``idle_readers`` adds that many processes that only subscribe to the joint states;
-    ``extra_params`` are parameter files applied over the scheme's (later ones win); ``sets`` are
+    process; ``extra_params`` are parameter files applied over the scheme's (later ones win); ``sets`` are
     ``(node, name, value)`` overrides applied last; ``realtime``: SCHED_FIFO and locked memory in
     every node (None: on for a real-time run where the system permits it); ``gc_mode``
     (:data:`~fjm_control.deploy.environment.GC_MODES`; None: ``normal``); ``pin`` (with
@@ -46,7 +45,6 @@ class RunSpec:
     bag: pathlib.Path | None = None
     storage: str = "mcap"
     composed: bool = False
-    idle_readers: int = 0
     extra_params: tuple[pathlib.Path, ...] = ()
     realtime: bool | None = None
     gc_mode: str | None = None

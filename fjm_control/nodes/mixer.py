@@ -27,7 +27,7 @@ from fjm_control.core.mixer import Mixer, MixerConfig
 from fjm_control.core.params import declared_names
 from fjm_control.core.messages import BadMessage, check_lead, read_command, read_stamp
 from fjm_control.core.topics import CMD_PREFIX, VOLTAGE_CMD
-from fjm_control.ros.hop_trace import HopTrace
+from fjm_control.ros.instrument import marks_for
 from fjm_control.ros.messages import BadInputCounter
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
@@ -55,7 +55,7 @@ class MixerNode(Node, FjmNode):
                                                   read_only=True)).value)
         self.pub = self.create_publisher(JointState, VOLTAGE_CMD, PUBLISH_QOS)
         self._writer = HubWriter("effort")
-        self.trace = HopTrace("mixer")
+        self.trace = marks_for("mixer")
         self._in_marks = {name: self.trace.kind(f"in:{name}") for name in inputs}
         self._marks = (self.trace.kind("pub"), self.trace.kind("sent"))
         for name in inputs:
@@ -64,13 +64,12 @@ class MixerNode(Node, FjmNode):
 
     def on_input(self, name: str, data: bytes) -> None:
         """A command of input ``name``, as its serialised bytes."""
-        t_in = time.monotonic_ns() if self.trace.on else 0
+        t_in = self.trace.now()
         try:
             msg = decode_joint_state(data)
             v = read_command(msg)
             ns = read_stamp(msg.header.stamp)
-            if self.trace.on:
-                self.trace.mark_at(self._in_marks[name], ns, t_in)
+            self.trace.mark_at(self._in_marks[name], ns, t_in)
             check_lead(ns, self.get_clock().now().nanoseconds)
             if not self.mixer.in_order(name, ns):
                 raise BadMessage("stamp going backwards")
@@ -97,11 +96,9 @@ class MixerNode(Node, FjmNode):
     def publish(self, ready: list) -> None:
         for ns, volts, _used in ready:
             out = self._writer.pack(*divmod(ns, 1_000_000_000), volts)
-            if self.trace.on:
-                self.trace.mark(self._marks[0], ns)
+            self.trace.mark(self._marks[0], ns)
             self.pub.publish(out)
-            if self.trace.on:
-                self.trace.mark(self._marks[1], ns)
+            self.trace.mark(self._marks[1], ns)
             self.published += 1
 
 

@@ -5,6 +5,10 @@ each :class:`Sample`, yielding each :class:`Step`); :func:`evaluate` gives every
 :class:`Verdict` on the recorded samples; :func:`graph_verdict` the topics and QoS clause from
 the graph's endpoints. ``fjm check-driver`` (``fjm_control/tools/check_driver.py``) is the ROS
 side and the command line.
+
+One module of about 700 lines: every clause is a phase of the one program and a verdict on the
+same recorded samples, so the program, its phases and their verdicts stay together (the
+deliberately broken drivers of test/broken_drivers/ each fail exactly their clause here).
 """
 
 from __future__ import annotations

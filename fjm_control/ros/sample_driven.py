@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
@@ -15,7 +14,7 @@ from fjm_control.core.cdr import HubWriter, JointStateData, decode_joint_state
 from fjm_control.core.messages import BadMessage, check_lead, read_joint_state, read_schedule, read_stamp
 from fjm_control.core.reference import StepSchedule
 from fjm_control.core.topics import JOINT_STATES, REFERENCE
-from fjm_control.ros.hop_trace import HopTrace
+from fjm_control.ros.instrument import marks_for
 from fjm_control.ros.messages import BadInputCounter
 from fjm_control.ros.qos import PUBLISH_QOS, SCHEDULE_READER_QOS, loop_reader
 from fjm_control.ros.protocol import FjmNode
@@ -59,7 +58,7 @@ class SampleDriven(Node, FjmNode):
         self._last_ns: int | None = None
         self._last_out: bytes | None = None
         self._waiting: list[tuple[int, JointStateData, tuple[float, float, float, float]]] = []
-        self.trace = HopTrace(name)
+        self.trace = marks_for(name)
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         loop_reader(self, JointState, JOINT_STATES, self.on_sample, raw=True)
         self._schedule_sub = None
@@ -122,7 +121,7 @@ class SampleDriven(Node, FjmNode):
 
     def on_sample(self, data: bytes) -> None:
         """A plant sample, as its serialised bytes."""
-        t_in = time.monotonic_ns() if self.trace.on else 0
+        t_in = self.trace.now()
         try:
             msg = decode_joint_state(data)
             state = read_joint_state(msg)
@@ -132,8 +131,7 @@ class SampleDriven(Node, FjmNode):
             self.bad(str(exc))
             return
         self.received += 1
-        if self.trace.on:
-            self.trace.mark_at(self._marks[0], ns, t_in)
+        self.trace.mark_at(self._marks[0], ns, t_in)
         last = self._waiting[-1][0] if self._waiting else self._last_ns
         if last is not None and ns <= last:
             if ns == self._last_ns and self._last_out is not None:
@@ -170,11 +168,9 @@ class SampleDriven(Node, FjmNode):
             stamp = msg.header.stamp
             out = self._writer.pack(stamp.sec, stamp.nanosec, value)
             self._last_out = out
-            if self.trace.on:
-                self.trace.mark(self._marks[1], ns)
+            self.trace.mark(self._marks[1], ns)
             self.pub.publish(out)
-            if self.trace.on:
-                self.trace.mark(self._marks[2], ns)
+            self.trace.mark(self._marks[2], ns)
             self.answered += 1
 
     def on_exit(self) -> None:

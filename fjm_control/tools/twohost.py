@@ -1,5 +1,5 @@
-"""``fjm link-profile``: the Fast DDS profile of one host of a two-host deployment, and two such
-hosts on one machine (network namespaces joined by a veth pair) for the tests and the bench.
+"""``fjm link-profile``: the Fast DDS profile of one host of a two-host deployment (two such hosts
+on one machine, for the tests and the bench, are :mod:`fjm_control.bench.namespaces`).
 
 A host's profile announces and takes its traffic (discovery and data) on its link address alone,
 UDPv4 only, discovers by unicast its own address and the peer's (no multicast, no shared memory),
@@ -12,12 +12,8 @@ Apply it with ``FASTDDS_DEFAULT_PROFILES_FILE=<file>`` and
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import ipaddress
-import os
 import pathlib
-import shutil
-import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
@@ -103,85 +99,6 @@ def link_profile(address: str, peer: str) -> str:
 def link_env(profile: pathlib.Path) -> dict[str, str]:
     """The environment variables that put a node on a host's link profile."""
     return {"FASTDDS_DEFAULT_PROFILES_FILE": str(profile), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SYSTEM_DEFAULT"}
-
-
-def unavailable() -> str | None:
-    """Why two network namespaces cannot be made here, or None."""
-    if sys.platform != "linux":
-        return "network namespaces are Linux's"
-    if shutil.which("ip") is None:
-        return "no `ip` command (iproute2)"
-    if os.geteuid() != 0:
-        return "creating network namespaces needs root (CAP_NET_ADMIN)"
-    name = f"fjm-check-{os.getpid()}"
-    made = subprocess.run(["ip", "netns", "add", name], capture_output=True, text=True)
-    if made.returncode != 0:
-        return f"`ip netns add` failed: {made.stderr.strip()}"
-    subprocess.run(["ip", "netns", "delete", name], capture_output=True)
-    return None
-
-
-@dataclasses.dataclass(frozen=True)
-class Host:
-    """One namespace: its name, interface on the link, address and the other host's address."""
-
-    netns: str
-    interface: str
-    address: str
-    peer: str
-
-    def command(self, argv: list[str]) -> list[str]:
-        """``argv`` run inside this host (the environment passes through)."""
-        return ["ip", "netns", "exec", self.netns, *argv]
-
-
-class TwoHosts:
-    """``rig`` and ``ctl``: two namespaces joined by a veth pair, removed on exit.
-
-    ``cut()`` takes the controller host's end down (the rig's end loses its carrier but keeps
-    its address, as with a pulled cable); ``restore()`` brings it up again."""
-
-    def __init__(self, tag: str | None = None) -> None:
-        tag = tag if tag is not None else str(os.getpid())
-        self.rig = Host(f"fjm-rig-{tag}", f"fjmr{tag}"[:15], RIG_ADDRESS, CTL_ADDRESS)
-        self.ctl = Host(f"fjm-ctl-{tag}", f"fjmc{tag}"[:15], CTL_ADDRESS, RIG_ADDRESS)
-
-    @staticmethod
-    def _ip(*args: str) -> None:
-        p = subprocess.run(["ip", *args], capture_output=True, text=True)
-        if p.returncode != 0:
-            raise RuntimeError(f"ip {' '.join(args)}: {p.stderr.strip()}")
-
-    def __enter__(self) -> TwoHosts:
-        try:
-            for h in (self.rig, self.ctl):
-                self._ip("netns", "add", h.netns)
-            self._ip("link", "add", self.rig.interface, "type", "veth", "peer", "name", self.ctl.interface)
-            for h in (self.rig, self.ctl):
-                self._ip("link", "set", h.interface, "netns", h.netns)
-                self._ip("-n", h.netns, "addr", "add", f"{h.address}/{PREFIX_LEN}", "dev", h.interface)
-                self._ip("-n", h.netns, "link", "set", "lo", "up")
-                self._ip("-n", h.netns, "link", "set", h.interface, "up")
-        except BaseException:
-            self.remove()
-            raise
-        return self
-
-    def cut(self) -> None:
-        """Take the link down at the controller host's end."""
-        self._ip("-n", self.ctl.netns, "link", "set", self.ctl.interface, "down")
-
-    def restore(self) -> None:
-        """Bring the link up again."""
-        self._ip("-n", self.ctl.netns, "link", "set", self.ctl.interface, "up")
-
-    def remove(self) -> None:
-        """Delete both namespaces (and with them the veth pair)."""
-        for h in (self.rig, self.ctl):
-            subprocess.run(["ip", "netns", "delete", h.netns], capture_output=True)
-
-    def __exit__(self, *exc) -> None:
-        self.remove()
 
 
 def main(argv: list[str] | None = None) -> int:

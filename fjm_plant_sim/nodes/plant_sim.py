@@ -47,7 +47,7 @@ from std_srvs.srv import Trigger
 from fjm_control.core.cdr import pack_sample
 from fjm_control.core.messages import BadMessage
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
-from fjm_control.ros.hop_trace import HopTrace
+from fjm_control.ros.instrument import marks_for
 from fjm_control.ros.messages import BadInputCounter, set_stamp_ns
 from fjm_control.ros.parameters import declare_config
 from fjm_control.ros.qos import PUBLISH_QOS, loop_reader
@@ -116,7 +116,7 @@ class PlantSimNode(Node, FjmNode):
         self.stats = LoopStats(self.dt, c.latency_warning, 0.0 if c.lockstep else c.max_command_age)
         self.bad = BadInputCounter(self)
         self.stats_file = str(self.declare_parameter("stats_file", "").value)
-        self.trace = HopTrace("plant_sim")
+        self.trace = marks_for("plant_sim")
         self._marks = tuple(self.trace.kind(k) for k in ("in", "pub", "sent"))
         self.pub = self.create_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.intake = CommandIntake(self.core, self.stats.sent, self.stats.answered, start_ns=lambda: self.loop.t0_ns)
@@ -149,11 +149,9 @@ class PlantSimNode(Node, FjmNode):
         msg = pack_sample(ns, state, held)
         self.stats.published(ns, time.monotonic())
         self.core.published(time.monotonic(), ns)
-        if self.trace.on:
-            self.trace.mark(self._marks[1], ns)
+        self.trace.mark(self._marks[1], ns)
         self.pub.publish(msg)
-        if self.trace.on:
-            self.trace.mark(self._marks[2], ns)
+        self.trace.mark(self._marks[2], ns)
         self.stats.counts["samples"] += 1
 
     def log_decision(self) -> None:
@@ -166,9 +164,9 @@ class PlantSimNode(Node, FjmNode):
 
     def on_command(self, data: bytes) -> None:
         """A command, as its serialised bytes."""
-        t_in = time.monotonic_ns() if self.trace.on else 0
+        t_in = self.trace.now()
         ns = self.loop.on_command(data)
-        if self.trace.on and ns is not None:
+        if ns is not None:
             self.trace.mark_at(self._marks[0], ns, t_in)
 
     def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:

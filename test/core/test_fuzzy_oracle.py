@@ -85,7 +85,7 @@ from skfuzzy import control as ctrl
 from skfuzzy.control.controlsystem import RuleOrderGenerator
 from skfuzzy.control.exceptions import EmptyMembershipError
 
-from fjm_control.tools.bench import skfuzzy_simulation
+from fjm_control.bench.main import skfuzzy_simulation
 from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
 

@@ -51,6 +51,7 @@ def test_stop_all_signals_each_process_only_once_the_one_before_has_exited():
 def test_node_names_are_the_processes_and_what_composed_holds():
     from fjm_control.deploy.processes import node_names
 
-    assert node_names(["composed", "recorder", "idle_reader_0", "idle_reader_1"], ("plant_sim", "pd_flc")) == \
+    assert node_names(["composed", "recorder", "idle_reader_0", "idle_reader_1"], ("plant_sim", "pd_flc"),
+                      {"idle_reader_0": "idle_reader", "idle_reader_1": "idle_reader"}) == \
         {"plant_sim", "pd_flc", "recorder", "idle_reader"}
     assert node_names(["reference", "mixer"], ("plant_sim",)) == {"reference", "mixer"}

@@ -69,13 +69,13 @@ def test_fjm_run_signalled_mid_run_leaves_no_process_and_a_closed_bag(tmp_path, 
 def test_the_bench_stall_part_killed_mid_part_leaves_no_process(tmp_path):
     """``fjm bench``'s stall graph (six nodes at SCHED_FIFO where permitted) outlives no kill of
     the bench: its nodes are tied to it. Its logs go to the run directory, none to /tmp."""
-    from fjm_control.tools.stalls import NODES
+    from fjm_control.bench.stalls import NODES
 
     env = env_for(new_domain(), tmp_path)
     (tmp_path / "tmp").mkdir()
     env["TMPDIR"] = str(tmp_path / "tmp")
     code = ("from fjm_control.ros import lifeline; lifeline.tie(); "
-            "from fjm_control.tools.stalls import StallSpec, measure; "
+            "from fjm_control.bench.stalls import StallSpec, measure; "
             "measure(StallSpec('udp', kills=1, startup_s=600.0))")
     bench = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)

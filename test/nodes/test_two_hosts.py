@@ -17,7 +17,8 @@ import time
 import pytest
 
 from fjm_control.core import schemes
-from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
+from fjm_control.bench.namespaces import TwoHosts, unavailable
+from fjm_control.tools.twohost import link_env, link_profile
 
 from rosgraph import BIN, CLEAN_EXITS, STOP_S, env_for, new_domain
 

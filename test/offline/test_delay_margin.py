@@ -71,7 +71,7 @@ def test_an_nc_term_held_a_few_samples_stays_near_the_one_sample_response():
 def test_every_records_delay_margin_is_the_computed_one():
     """``fjm run`` and the launch files read the margin from the record; ``fjm margins --check``
     computes it again (the stall graph's record included)."""
-    from fjm_control.tools import stalls
+    from fjm_control.bench import stalls
     from fjm_control.tools.margins import main, margins
 
     from fjm_control.core import schemes

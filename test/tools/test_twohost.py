@@ -7,7 +7,8 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, main
+from fjm_control.bench.namespaces import TwoHosts
+from fjm_control.tools.twohost import link_env, link_profile, main
 
 NS = {"d": "http://www.eprosima.com"}
 

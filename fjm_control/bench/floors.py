@@ -202,7 +202,7 @@ def _realtime_env(name: str, realtime: bool, cpu_latency: bool | None) -> tuple[
 def _python(*args: str) -> list[str]:
     """A mode of this module in a process of its own, tied to this one (with
     :func:`~fjm_control.ros.lifeline.child_env`)."""
-    return lifeline.wrap([sys.executable, "-m", "fjm_control.tools.floors", *args])
+    return lifeline.wrap([sys.executable, "-m", "fjm_control.bench.floors", *args])
 
 
 def measure_sleeper(seconds: float, realtime: bool = True, cpu_latency: bool | None = None) -> dict:
@@ -331,7 +331,7 @@ def _main_ring(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fjm_control.tools.floors", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m fjm_control.bench.floors", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="what", required=True)
     sl = sub.add_parser("sleeper", help="one thread on a 1 kHz grid; prints its jitter as JSON")
     sl.add_argument("--seconds", type=float, default=10.0)

@@ -85,7 +85,7 @@ def recorded_table(res: dict, duration: float = RECORDED_S) -> list[str]:
 class Target:
     """One row of issue 10's targets: ``case`` as printed, ``target`` as text, ``measure(res)``
     -> (measured text, met: True/False, or None when the run did not measure it); ``floor(res)``: the
-    same run's floor under the target (part (j), :mod:`fjm_control.tools.floors`), or None."""
+    same run's floor under the target (part (j), :mod:`fjm_control.bench.floors`), or None."""
 
     case: str
     target: str

@@ -1,4 +1,4 @@
-"""``python -m fjm_control.nodes.delay_relay DELAY_S``: holds every voltage command ``DELAY_S``
+"""``python -m fjm_control.bench.delay_relay DELAY_S``: holds every voltage command ``DELAY_S``
 seconds, then passes it on, unchanged, from ``/fjm/voltage_cmd`` to :data:`DELAYED`.
 
 ``fjm bench`` starts it beside a plant remapped to read :data:`DELAYED`

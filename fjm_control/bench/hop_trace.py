@@ -9,8 +9,9 @@ the machine, so the marks of different nodes can be subtracted. At exit it write
 integers added to one ``array('q')`` in a single ``extend`` (atomic under the GIL, so a plant
 publishing from its clock thread and receiving in the executor's marks safely; and no object the
 garbage collector tracks is kept: a list of tuples grew by thousands of them a second and set off
-full collections of 10 ms inside the traced callbacks); off, a mark is one attribute test.
-:mod:`fjm_control.tools.hops` joins the files.
+full collections of 10 ms inside the traced callbacks). A node gets it from
+:func:`fjm_control.ros.instrument.marks_for`; untraced, its marks go to a tracer that does nothing.
+:mod:`fjm_control.bench.hops` joins the files.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import os
 import time
 from array import array
 
-ENV = "FJM_HOP_TRACE"
+from fjm_control.ros.instrument import ENV
 
 
 class HopTrace:
@@ -41,6 +42,10 @@ class HopTrace:
             i = self._index[name] = len(self.kinds)
             self.kinds.append(name)
         return i
+
+    def now(self) -> int:
+        """``time.monotonic_ns()``: the time of an arrival, taken before its stamp is read."""
+        return time.monotonic_ns()
 
     def mark(self, kind: int, stamp_ns: int) -> None:
         """Now, for the sample stamped ``stamp_ns``, under ``kind`` (from :meth:`kind`)."""

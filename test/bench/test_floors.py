@@ -4,8 +4,8 @@ ring's plumbing in one short composed run (the bench times; these tests do not).
 import numpy as np
 import pytest
 
-from fjm_control.tools import bench, floors
-from fjm_control.tools.loop_targets import targets_table
+from fjm_control.bench import main as bench, floors
+from fjm_control.bench.loop_targets import targets_table
 
 
 def test_jitter_is_the_distance_of_each_interval_from_the_period_in_us():

@@ -7,8 +7,8 @@ import pytest
 
 from fjm_control.core.schemes import PAPER as SCHEMES
 from fjm_control.offline.delay_margin import CRITERION, delay_margin
-from fjm_control.tools import bench
-from fjm_control.tools.loop_targets import TARGETS, bench_recorded, recorded_table, targets_table
+from fjm_control.bench import main as bench
+from fjm_control.bench.loop_targets import TARGETS, bench_recorded, recorded_table, targets_table
 
 
 def fake_run(offsets):
@@ -191,7 +191,7 @@ def test_a_live_run_cut_short_is_reported_not_raised(monkeypatch, tmp_path):
 
     plant = {"rate_hz": None, "samples": 0, "stale_in_control": 0, "late": 0, "skipped_periods": 0}
 
-    def short(spec, log=print, progress=None):
+    def short(spec, log=print, progress=None, beside=None):
         raise ShortRun(0, tmp_path, plant)
 
     monkeypatch.setattr(fjm_run, "run", short)

@@ -1,5 +1,5 @@
 """The hop budget: where a sample's command latency goes, from the nodes' hop traces
-(:mod:`fjm_control.ros.hop_trace`), and ``fjm bench`` part (i), which measures it.
+(:mod:`fjm_control.bench.hop_trace`), and ``fjm bench`` part (i), which measures it.
 
 The primary path of a sample is plant → ``pd_flc`` → ``mixer`` → plant. Its segments, each from
 one node's mark to the next node's (one machine-wide monotonic clock):
@@ -25,7 +25,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from fjm_control.ros.hop_trace import ENV
+from fjm_control.bench.hop_trace import ENV
 from fjm_control.deploy.logdirs import scratch
 
 PATH = (("to pd_flc", ("plant_sim", "pub"), ("pd_flc", "in")),

@@ -1,6 +1,6 @@
 """Benchmark: the Mamdani engine against scikit-fuzzy, and the offline closed loop.
 
-Run as ``python -m fjm_control.tools.bench [--quick] [--json]``.
+Run as ``python -m fjm_control.bench.main [--quick] [--json]``.
 
 (a) Microseconds per evaluation of the PD-FLC (Table II, normalised universes)
 and the nc-FLC (Table III on +-1.2 rad, +-0.015 rad/s, +-447 V) with
@@ -50,7 +50,7 @@ from the plant (its loop statistics) and /proc (CPU after the first second):
 (f) Stalls of the surviving nodes after ``kill -9``, per Fast DDS transport (shared memory,
 then UDP on loopback, ``fjm run``'s default), side by side in the same run: PD-FLC-FLC with the ZVDD
 shaper at 500 Hz, ``stall_kills`` kills cycling over the non-plant nodes, each restarted; the
-rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.tools.stalls`.
+rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.bench.stalls`.
 
 * ``stalls.<transport>.{kills,stalls,longest_ms}``: kills, gaps longer than 50 ms after a
   kill, the longest gap after a kill (ms); ``stalls_ms``, ``loop_stalls`` (of them, the
@@ -60,22 +60,22 @@ rule that says which gaps in the plant's log are stalls is in :mod:`fjm_control.
   (whole run), ``per_kill``, ``crashed``, ``logs``.
 
 (g) One host against two (network namespaces), and a command-delay sweep
-(:mod:`fjm_control.tools.link_bench`): ``link.*``.
+(:mod:`fjm_control.bench.link`): ``link.*``.
 
 (h) Recorded real-time runs of every scheme, judged against the offline one-sample response
-(:mod:`fjm_control.tools.loop_targets`): ``recorded.<scheme>.{runs,off,reference}``.
+(:mod:`fjm_control.bench.loop_targets`): ``recorded.<scheme>.{runs,off,reference}``.
 
 (i) The hop budget: separate processes without and with a recorder, every node tracing its marks
-(:mod:`fjm_control.tools.hops`): ``hops.<case>.budget.segments.<segment>.{p50,p99,tail}`` (µs),
+(:mod:`fjm_control.bench.hops`): ``hops.<case>.budget.segments.<segment>.{p50,p99,tail}`` (µs),
 ``hops.<case>.loop`` (the loop figures of (c)).
 
-(j) This machine's floors, with nothing of the loop's work in them (:mod:`fjm_control.tools.floors`):
+(j) This machine's floors, with nothing of the loop's work in them (:mod:`fjm_control.bench.floors`):
 ``floors.sleeper.jitter_us`` (a bare 1 kHz sleeper at the plant's priority),
 ``floors.ring_{separate,composed}.{latency_us,sent,returned,over_period}`` (three nodes forwarding bytes
 round a ring of topics with the loop's settings), ``floors.{sleeper,ring_separate}_busy`` (the same
 beside two busy loops), run right after (c)-(e).
 
-Then issue 10's targets beside what the run measured (:data:`fjm_control.tools.loop_targets.TARGETS`).
+Then issue 10's targets beside what the run measured (:data:`fjm_control.bench.loop_targets.TARGETS`).
 The live configurations with a recorder (``*_bag``) add ``bag`` (``fjm run``'s bag summary);
 ``separate_bag_busy`` runs beside two ``yes > /dev/null`` at normal priority.
 ``--only PART,...`` runs some parts: ``core`` (a, b), ``graph`` (c-e), ``stalls``, ``link``,
@@ -101,13 +101,13 @@ from fjm_control.offline.closed_loop import simulate
 from fjm_control.core.topics import CMD_PREFIX, JOINT_STATES, VOLTAGE_CMD
 from fjm_control.core.fuzzy import Mamdani, RuleBase
 from fjm_control.core.rulebases import nc_flc_rulebase, pd_flc_rulebase
-from fjm_control.tools.loop_targets import (GRAPH_SCHEME, RECORDED_S, bench_recorded, recorded_table,
+from fjm_control.bench.loop_targets import (GRAPH_SCHEME, RECORDED_S, bench_recorded, recorded_table,
                                             targets_table)
-from fjm_control.tools.floors import CASES as FLOOR_CASES, PERIOD_S as FLOOR_PERIOD_S
-from fjm_control.tools.floors import bench_floors, busy_loops, floors_table
-from fjm_control.tools.hops import bench_hops, hops_table
+from fjm_control.bench.floors import CASES as FLOOR_CASES, PERIOD_S as FLOOR_PERIOD_S
+from fjm_control.bench.floors import bench_floors, busy_loops, floors_table
+from fjm_control.bench.hops import bench_hops, hops_table
 from fjm_control.tools.progress import bar
-from fjm_control.tools.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
+from fjm_control.bench.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
 
 SCHEMES = schemes.PAPER
 
@@ -215,6 +215,8 @@ synchronously (``--publication synchronous``); ``*_cpu_latency`` holds
 a 0 µs CPU latency request in every node, so idle CPUs poll (``--cpu-latency``)."""
 RATES_HZ = (1000.0, 2000.0, 5000.0)
 IDLE_READERS = (1, 2, 4)
+IDLE_READER = "fjm_control.bench.idle_reader"
+"""The module of a process that only subscribes to the joint states (the cost of extra readers)."""
 
 
 def rule_bases() -> dict[str, RuleBase]:
@@ -375,9 +377,10 @@ def graph_figures(result: dict) -> dict:
 
 
 def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = False, busy: int = 0,
-          **kw) -> dict:
+          idle_readers: int = 0, **kw) -> dict:
     """One ``fjm run`` of the bench's scheme: ``params`` per node over the scheme's file, ``bag``
-    records, ``busy`` busy loops beside, the rest :class:`~fjm_control.deploy.spec.RunSpec` fields.
+    records, ``busy`` busy loops beside, ``idle_readers`` processes beside that only subscribe to
+    the joint states, the rest :class:`~fjm_control.deploy.spec.RunSpec` fields.
     A run too short for metrics (``ShortRun``) gives the plant's figures, no response, and its
     reason under ``short``; its logs are kept (any failure's are), the others' removed."""
     import pathlib
@@ -399,7 +402,10 @@ def _live(duration: float, params: dict[str, dict] | None = None, bag: bool = Fa
             if bag:
                 kw["bag"] = pathlib.Path(tmp) / "bag"
             with busy_loops(busy):
-                return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None))
+                readers = {f"idle_reader_{i}": ([sys.executable, "-m", IDLE_READER], "idle_reader")
+                           for i in range(idle_readers)}
+                return graph_figures(run_graph(RunSpec(GRAPH_SCHEME, duration, **kw), log=lambda s: None,
+                                               beside=readers))
     except ShortRun as short:
         return graph_figures({"run": {"plant": short.plant or {}}, "schemes": {GRAPH_SCHEME: {}}}) | {
             "short": str(short)}
@@ -515,7 +521,7 @@ def report(res: dict) -> str:
                       "whole run)"]
         lines += stall_table(res["stalls"])
     if "link" in res:
-        from fjm_control.tools.link_bench import link_table
+        from fjm_control.bench.link import link_table
 
         lines += ["", *link_table(res["link"])]
     if "recorded" in res:
@@ -588,8 +594,8 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
 
 
 def bench_link_part(cfg: Settings, step: Callable[[float], object] = lambda s: None) -> dict:
-    """Part (g): the graph across two hosts (:mod:`fjm_control.tools.link_bench`)."""
-    from fjm_control.tools.link_bench import bench_link
+    """Part (g): the graph across two hosts (:mod:`fjm_control.bench.link`)."""
+    from fjm_control.bench.link import bench_link
 
     return bench_link(GRAPH_SCHEME, cfg.link_s, cfg.link_delays_ms, step=lambda: step(cfg.link_s + LIVE_OVERHEAD_S))
 
@@ -716,7 +722,7 @@ def _int(v) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fjm_control.tools.bench", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m fjm_control.bench.main", description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true",
                         help="shortened runs for CI (about 3.5 min; the stall part 4 kills per transport); "
                              "no pass/fail on timing")

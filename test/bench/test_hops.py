@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from fjm_control.ros.hop_trace import ENV, HopTrace
-from fjm_control.tools.hops import CALLS, PATH, budget, load, traced
+from fjm_control.bench.hop_trace import ENV, HopTrace
+from fjm_control.bench.hops import CALLS, PATH, budget, load, traced
 
 
 def test_a_trace_is_off_and_writes_nothing_unless_a_directory_is_named(monkeypatch, tmp_path):

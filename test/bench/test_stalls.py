@@ -2,7 +2,7 @@
 
 import pytest
 
-from fjm_control.tools.stalls import (CMD, LOOP, Gap, Kill, KillGraph, StallSpec, gap, merge, stall_figures,
+from fjm_control.bench.stalls import (CMD, LOOP, Gap, Kill, KillGraph, StallSpec, gap, merge, stall_figures,
                                       stall_table)
 
 
@@ -94,7 +94,7 @@ def test_the_nodes_get_the_run_settings_once_and_the_plant_waits_for_every_reade
 
 
 def test_the_bench_report_of_a_stall_only_run_is_the_stall_table():
-    from fjm_control.tools.bench import main, report
+    from fjm_control.bench.main import main, report
 
     f = stall_figures([], [], KILLS[:2], 5.0, 20.0) | {"latency_us": None, "crashed": []}
     text = report({"settings": {"stall_kills": 2}, "stalls": {"shm": f, "udp": f}})

@@ -4,7 +4,7 @@ one host, and with a command path made slower by a relay (docs/deployment.md).
 Every run is ``fjm run --scheme S --json`` of the same length, in turn: on one host over UDP
 (``--transport udp``, so that both sides use UDP), then with ``plant_sim`` in one network
 namespace and ``fjm run --plant external`` in the other, each on its host's link profile, then the
-same with :mod:`fjm_control.nodes.delay_relay` holding every command ``d`` ms before the plant
+same with :mod:`fjm_control.bench.delay_relay` holding every command ``d`` ms before the plant
 (no ``netem`` here). The figures are the plant's own (its ``stats_file``) and the response's
 (``fjm run``'s metrics), judged against the offline one-sample-delay response with the delay
 margin's tolerances on overshoot and maximum deflection. The relay runs have the plant's
@@ -25,11 +25,12 @@ from fjm_control.ros import lifeline
 from fjm_control.ros.entry import stop_signals_held
 from fjm_control.deploy.logdirs import scratch
 from fjm_control.deploy.processes import stop_all
-from fjm_control.tools.twohost import TwoHosts, link_env, link_profile, unavailable
+from fjm_control.bench.namespaces import TwoHosts, unavailable
+from fjm_control.tools.twohost import link_env, link_profile
 
 DELAYS_MS = (0.0, 2.0, 4.0, 6.0, 8.0)
 """Added command delays of the sweep (ms)."""
-RELAY = "fjm_control.nodes.delay_relay"
+RELAY = "fjm_control.bench.delay_relay"
 
 
 def _bin(name: str) -> str:

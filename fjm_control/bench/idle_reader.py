@@ -1,4 +1,4 @@
-"""``python -m fjm_control.nodes.idle_reader``: a node that only subscribes to the joint states.
+"""``python -m fjm_control.bench.idle_reader``: a node that only subscribes to the joint states.
 
 ``fjm run`` starts it for ``idle_readers`` (``fjm bench``: the cost of extra readers of the samples).
 """
