@@ -14,7 +14,7 @@ the parameters of the loop, its sample grid and its one command intake. Free of 
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 from fjm_control.core.cdr import decode_joint_state
 from fjm_control.core.defaults import command_timeout_spec, rate_spec
@@ -85,8 +85,7 @@ class SampleGrid:
         return k, skipped
 
 
-@dataclasses.dataclass(frozen=True)
-class Taken:
+class Taken(NamedTuple):
     """What :meth:`CommandIntake.take` made of a command: ``refused`` (kind, detail) or None when
     the core took it; ``stamp_ns`` (None: unreadable); ``late``: the latency warning, if any."""
 
@@ -119,7 +118,8 @@ class CommandIntake:
     def take(self, data: bytes, now: float) -> Taken:
         """Check the command ``data`` arrived at ``now`` (s, monotonic) and hand it to the core."""
         try:
-            volts, ns = self.decode(data)
+            msg = decode_joint_state(data)
+            volts, ns = self.parse(msg), read_stamp(msg.header.stamp)
             newest = self.core.newest
             check_answer_stamp(ns, newest[2] if newest is not None else self.start_ns(), self.sent.newest_ns())
         except BadMessage as exc:
