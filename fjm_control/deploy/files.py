@@ -62,15 +62,27 @@ def read_params_file(path: pathlib.Path) -> dict:
     return doc
 
 
+def flatten(params: dict, prefix: str = "") -> dict[str, object]:
+    """Nested parameters as ROS names them: ``{a: {b: 1}}`` is ``a.b``."""
+    out: dict[str, object] = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out |= flatten(value, name + ".")
+        else:
+            out[name] = value
+    return out
+
+
 def sections(doc: dict) -> dict[str, dict]:
-    """Node (or :data:`WILDCARD`) -> its ``ros__parameters`` in a parameter file's document; a
-    leading ``/`` of a node name dropped."""
+    """Node (or :data:`WILDCARD`) -> its ``ros__parameters`` in a parameter file's document, by
+    their full (dotted) names; a leading ``/`` of a node name dropped."""
     out: dict[str, dict] = {}
     for key, section in doc.items():
         params = section.get("ros__parameters") if isinstance(section, dict) else None
         if isinstance(params, dict):
             name = str(key) if key == WILDCARD else str(key).lstrip("/")
-            out.setdefault(name, {}).update(params)
+            out.setdefault(name, {}).update(flatten(params))
     return out
 
 

@@ -91,3 +91,14 @@ def test_the_drivers_device_parameters_are_those_of_the_device_it_names(tmp_path
 def test_every_parameter_file_of_the_package_names_only_declared_parameters():
     for name in ("pd_flc", "pd_flc_flc", "pd_flc_is", "two_steps"):
         resolve(RunSpec("pd_flc_flc", 1.0, params=config_file(name)))
+
+
+def test_nested_parameters_are_checked_by_their_dotted_names(tmp_path):
+    nested = tmp_path / "nested.yaml"
+    nested.write_text("plant_sim:\n  ros__parameters:\n    qos_overrides:\n      /fjm/voltage_cmd:\n"
+                      "        subscription:\n          depth: 64\n"
+                      "fjm_driver:\n  ros__parameters:\n    device:\n      profle: srv02\n")
+    with pytest.raises(ValueError) as err:
+        resolve(RunSpec("pd_flc", 1.0, extra_params=(nested,)))
+    assert str(err.value).splitlines()[1:] == [
+        f"  {nested}: fjm_driver: device.profle is no parameter of fjm_driver (nearest: device.profile, device)"]
