@@ -25,10 +25,16 @@ if [ ! -x "$PY" ] || [ ! -x "$ROOT/.venv/bin/colcon" ]; then
     exit 1
 fi
 
-# The executables and schemes, from the one node table.
+# The executables, from the one node table, and the paper's schemes, from their records.
 GRAPH="$ROOT/fjm_control/core/graph.py"
-read -r -a EXES <<< "fjm $("$PY" -c 'import runpy, sys; print(*runpy.run_path(sys.argv[1])["EXECUTABLES"])' "$GRAPH")"
-read -r -a SCHEMES <<< "$("$PY" -c 'import runpy, sys; print(*runpy.run_path(sys.argv[1])["SCHEME_NODES"])' "$GRAPH")"
+EXE_NAMES=$("$PY" -c 'import runpy, sys; print(*runpy.run_path(sys.argv[1])["EXECUTABLES"])' "$GRAPH")
+SCHEME_NAMES=$(PYTHONPATH="$ROOT" "$PY" -c 'from fjm_control.core.schemes import PAPER; print(*PAPER)')
+if [ -z "$EXE_NAMES" ] || [ -z "$SCHEME_NAMES" ]; then
+    echo "FAIL: no executables or no schemes read from $ROOT/fjm_control/core"
+    exit 1
+fi
+read -r -a EXES <<< "fjm $EXE_NAMES"
+read -r -a SCHEMES <<< "$SCHEME_NAMES"
 
 WS=$(mktemp -d "${TMPDIR:-/tmp}/fjm_colcon_ws.XXXXXX")
 SIM_PID=

@@ -96,6 +96,13 @@ def given(node: str, docs: list[dict]) -> dict[str, object]:
     return out
 
 
+def has_parameters(node: str) -> bool:
+    """Whether ``node`` is an executable whose parameters are known (``composed`` holds other
+    nodes'; a name that is no fjm executable: True, judged by name)."""
+    exe = EXECUTABLES.get(node)
+    return exe is None or hasattr(importlib.import_module(exe.module), "parameter_names")
+
+
 def declared(node: str, overrides: dict[str, object] | None = None) -> frozenset[str]:
     """Every parameter executable ``node`` declares (its module's ``parameter_names``) and the
     ones rclpy declares itself; ``overrides`` may choose a variant (``fjm_driver``'s device)."""
@@ -104,7 +111,10 @@ def declared(node: str, overrides: dict[str, object] | None = None) -> frozenset
 
 
 def unknown(name: str, known: frozenset[str]) -> bool:
-    return name not in known and not name.startswith("qos_overrides.")
+    """``name`` is none of ``known`` (a known ``prefix.*`` admits every ``prefix.`` name)."""
+    if name in known or name.startswith("qos_overrides."):
+        return False
+    return not any(k.endswith(".*") and name.startswith(k[:-1]) for k in known)
 
 
 def nearest(name: str, known: frozenset[str]) -> str:

@@ -93,13 +93,16 @@ def node_sets(node: str, r: Resolved, logdir: pathlib.Path | None, launcher_read
 
 
 def settings(r: Resolved) -> dict[str, object]:
-    """The run's settings the recorder writes into the bag (:data:`fjm_control.io.bag.SETTINGS_KEY`)."""
+    """The run's settings the recorder writes into the bag (:data:`fjm_control.io.bag.SETTINGS_KEY`):
+    the plant's rate and margins as it gets them (set over the files, else the files', else the
+    derived ones)."""
     spec = r.spec
-    out: dict[str, object] = {"scheme": spec.scheme, "rate_hz": spec.rate, "lockstep": spec.lockstep,
+    given = r.given("plant_sim") | (node_sets("plant_sim", r, None) if "plant_sim" in spec.nodes else {})
+    out: dict[str, object] = {"scheme": spec.scheme, "rate_hz": float(given.get("rate_hz", spec.rate)),
+                              "lockstep": spec.lockstep,
                               "plant": spec.plant, "composed": spec.composed, "duration_s": spec.duration,
                               "delay_margin_ms": margin_ms(spec), "transport": spec.transport,
                               "params": [str(r.params), *map(str, spec.extra_params)]}
-    given = r.given("plant_sim")
     out |= {k: given.get(k, v) for k, v in margin_settings(margin_ms(spec), spec.rate).items()}
     return out
 

@@ -4,6 +4,7 @@ which finds and reads its parameter files and refuses a name no node declares.""
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import pathlib
 
 from fjm_control.core import schemes
@@ -139,7 +140,9 @@ def resolve(spec: RunSpec) -> Resolved:
 
 def unknown_names(spec: RunSpec, paths: tuple[pathlib.Path, ...], docs: tuple[dict, ...]) -> list[str]:
     """What :func:`resolve` refuses: each name, in a file or in ``spec.sets``, that its node does
-    not declare; a section naming no fjm executable; a ``/**`` name no node of the run declares."""
+    not declare; a section whose name is close to an fjm executable's but none; a ``/**`` name no
+    node of the run declares. Sections of other nodes, of node patterns other than ``/**`` and of
+    namespaced names are left to ROS."""
     problems: list[str] = []
     running = spec.nodes
     chosen = {n: files.given(n, list(docs)) | {k: v for node, k, v in spec.sets if node == n} for n in running}
@@ -157,8 +160,12 @@ def unknown_names(spec: RunSpec, paths: tuple[pathlib.Path, ...], docs: tuple[di
                 problems += [f"{path}: {files.WILDCARD}: {k} is a parameter of none of "
                              f"{', '.join(running)} ({files.nearest(k, anywhere)})"
                              for k in params if files.unknown(k, anywhere)]
+            elif "*" in node or "/" in node or not files.has_parameters(node):
+                continue
             elif node not in EXECUTABLES:
-                problems.append(f"{path}: {node}: no such node; fjm's nodes: {', '.join(EXECUTABLES)}")
+                close = difflib.get_close_matches(node, list(EXECUTABLES), n=1, cutoff=0.8)
+                if close:
+                    problems.append(f"{path}: {node}: no such node (nearest: {close[0]})")
             else:
                 problems += [f"{path}: {node}: {k} is no parameter of {node} ({files.nearest(k, known(node))})"
                              for k in params if files.unknown(k, known(node))]

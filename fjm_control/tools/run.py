@@ -34,12 +34,18 @@ def parse_set(text: str) -> tuple[str, str, object]:
 
     target, sep, value = text.partition(":=")
     node, colon, name = target.partition(":")
-    if not (sep and colon and node and name):
+    if not (sep and colon and node and name and value.strip()):
         raise ValueError(f"-p {text!r}: expected NODE:NAME:=VALUE, e.g. pd_flc:k1:=0.6")
     try:
-        return node, name, yaml.safe_load(value)
+        parsed = yaml.safe_load(value)
     except yaml.YAMLError as exc:
         raise ValueError(f"-p {text!r}: the value is not YAML: {exc}") from None
+    if isinstance(parsed, str):
+        try:
+            parsed = float(parsed)
+        except ValueError:
+            pass
+    return node, name, parsed
 
 
 def _num(value: float | None, fmt: str, unit: str, undefined: str) -> str:

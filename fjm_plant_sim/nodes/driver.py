@@ -68,10 +68,11 @@ class DriverConfig(RigConfig):
 
 def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
     """Every parameter the node declares: its own and the ``device.*`` of the device that
-    ``overrides`` name (``device``; default ``sim``)."""
+    ``overrides`` name (``device``; default ``sim``); ``device.*`` for a device not installed
+    here (its parameters are its own host's to judge)."""
     name = str((overrides if overrides is not None else {}).get("device", DriverConfig.device))
     cls = device_classes().get(name)
-    device = declared_names(cls.Config, prefix="device.") if cls is not None else frozenset()
+    device = declared_names(cls.Config, prefix="device.") if cls is not None else frozenset({"device.*"})
     return declared_names(DriverConfig) | device
 
 
@@ -91,6 +92,8 @@ class DriverNode(LifecycleNode, FjmNode):
         self._msg = sample_message()
         self.grid = SampleGrid(int(round(1e9 / c.rate_hz)))
         self.intake: CommandIntake | None = None
+        self._last_ns: int | None = None
+        """The newest stamp published: after a reactivation the grid starts past it."""
         self.pub = self.create_lifecycle_publisher(JointState, JOINT_STATES, PUBLISH_QOS)
         self.cmd_sub = loop_reader(self, JointState, VOLTAGE_CMD, self.on_command, raw=True)
         self.create_service(Trigger, RESET, self.on_reset)
@@ -157,6 +160,7 @@ class DriverNode(LifecycleNode, FjmNode):
         if core is not None:
             core.stop()
             self.core = None
+        self.intake = None
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.release()
@@ -211,11 +215,15 @@ class DriverNode(LifecycleNode, FjmNode):
                 if not readers_ready(self.config.wait_for_subscribers, self.pub.get_subscription_count(),
                                      self.cmd_sub.get_publisher_count()):
                     return
-                self.grid.start(self.get_clock().now().nanoseconds, time.monotonic())
+                start = self.get_clock().now().nanoseconds
+                if self._last_ns is not None:
+                    start = max(start, self._last_ns + self.grid.dt_ns)
+                self.grid.start(start, time.monotonic())
             k, skipped = self.grid.take(time.monotonic())
             if skipped:
                 core.device.elapse(skipped)
             ns = self.grid.stamp(k)
+            self._last_ns = ns
             state, held = core.sample()
             msg = self.make_message(ns, state, held)
             now = time.monotonic()

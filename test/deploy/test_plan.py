@@ -88,6 +88,10 @@ def test_the_recorder_writes_the_scheme_and_the_runs_settings(tmp_path):
     s = json.loads(yaml.safe_load(sets["settings"]))
     assert s["scheme"] == "pd_flc_is" and s["rate_hz"] == 1000.0 and s["delay_margin_ms"] == 6.0
     assert s["max_command_age"] == 0.005 and s["latency_warning"] == 0.003 and s["lockstep"] is False
+    args = node_args("recorder", RunSpec("pd_flc_is", 2.0, bag=tmp_path / "bag2",
+                                         sets=(("plant_sim", "max_command_age", 0.05),)), tmp_path)
+    s = json.loads(yaml.safe_load(dict(a.split(":=", 1) for a in args if ":=" in a)["settings"]))
+    assert s["max_command_age"] == 0.05, "what the plant gets, -p included"
 
 
 def test_the_margin_is_the_records_at_the_default_rate_and_computed_at_another():

@@ -73,8 +73,7 @@ def test_a_name_no_node_declares_is_refused_with_the_file_the_node_and_the_neare
     assert lines[1:] == [
         f"  {typo}: pd_flc: kk1 is no parameter of pd_flc (nearest: k1)",
         f"  {typo}: mixer: polcy is no parameter of mixer (nearest: policy)",
-        f"  {typo}: pd_flcc: no such node; fjm's nodes: plant_sim, fjm_driver, reference, zvdd_shaper, pd_flc, "
-        "nc_flc, mixer, recorder, composed",
+        f"  {typo}: pd_flcc: no such node (nearest: pd_flc)",
         f"  {typo}: /**: rate_hzz is a parameter of none of plant_sim, reference, pd_flc, mixer (nearest: rate_hz, rate)",
         "  -p mixer:voltage_limt: voltage_limt is no parameter of mixer (nearest: voltage_limit)",
         "  -p nc_flc:sign: nc_flc is not a node of this run (plant_sim, reference, pd_flc, mixer)",
@@ -85,7 +84,13 @@ def test_the_drivers_device_parameters_are_those_of_the_device_it_names(tmp_path
     from fjm_control.deploy.files import declared
 
     assert "device.profile" in declared("fjm_driver") and "device.profile" in declared("fjm_driver", {"device": "sim"})
-    assert not any(n.startswith("device.") for n in declared("fjm_driver", {"device": "no_such_device"}))
+    assert {n for n in declared("fjm_driver", {"device": "quanser"}) if n.startswith("device.")} == {"device.*"}
+    shared = tmp_path / "rig.yaml"
+    shared.write_text("fjm_driver:\n  ros__parameters:\n    device: quanser\n    device.board: q8\n"
+                      "/**/mixer:\n  ros__parameters:\n    anything: 1\n/ns/pd_flc:\n  ros__parameters:\n    x: 1\n"
+                      "composed:\n  ros__parameters:\n    x: 1\nrobot_state_publisher:\n  ros__parameters:\n"
+                      "    robot_description: ''\n")
+    resolve(RunSpec("pd_flc", 1.0, extra_params=(shared,)))
 
 
 def test_every_parameter_file_of_the_package_names_only_declared_parameters():

@@ -29,7 +29,8 @@ def test_an_invalid_spec_is_exit_code_2(capsys):
 
 @pytest.mark.parametrize("text, want", [("pd_flc:k1:=0.6", ("pd_flc", "k1", 0.6)),
                                         ("mixer:inputs:=[pd_flc, nc_flc]", ("mixer", "inputs", ["pd_flc", "nc_flc"])),
-                                        ("reference:steps_deg:=[30.0]", ("reference", "steps_deg", [30.0]))])
+                                        ("reference:steps_deg:=[30.0]", ("reference", "steps_deg", [30.0])),
+                                        ("plant_sim:command_timeout:=1e-3", ("plant_sim", "command_timeout", 1e-3))])
 def test_a_parameter_is_set_as_node_name_value(text, want):
     from fjm_control.tools.run import parse_set
 
