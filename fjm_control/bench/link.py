@@ -19,6 +19,7 @@ import pathlib
 import subprocess
 import sys
 
+from fjm_control.core.defaults import RATE_HZ
 from fjm_control.core import schemes
 from fjm_control.offline.delay_margin import CRITERION, delay_margin, near
 from fjm_control.ros import lifeline
@@ -84,7 +85,7 @@ def _across(hosts: TwoHosts, tmp: pathlib.Path, envs: dict, scheme: str, duratio
     return result, json.loads(stats.read_text()) if stats.exists() else {}
 
 
-def bench_link(scheme: str, duration: float, delays_ms: tuple[float, ...] = DELAYS_MS, rate: float = 1000.0,
+def bench_link(scheme: str, duration: float, delays_ms: tuple[float, ...] = DELAYS_MS, rate: float = RATE_HZ,
                step=lambda: None) -> dict:
     """The rows of the section: ``one host``, ``across the link``, ``+d ms`` for each delay; or
     ``{"skipped": reason}`` where namespaces cannot be made."""

@@ -52,6 +52,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
+from fjm_control.core.defaults import RATE_RANGE_HZ
 from fjm_control.core import schemes
 from fjm_control.core.graph import SAMPLE_READERS
 from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
@@ -114,8 +115,9 @@ class StallSpec:
         for name in ("startup_s", "lead_s", "down_s", "up_s"):
             if not (0.0 < getattr(self, name) <= 600.0):
                 raise ValueError(f"{name} must be in (0, 600] s, got {getattr(self, name)!r}")
-        if not (1.0 <= self.rate_hz <= 20000.0):
-            raise ValueError(f"rate must be in [1, 20000] Hz, got {self.rate_hz!r}")
+        lo, hi = RATE_RANGE_HZ
+        if not (lo <= self.rate_hz <= hi):
+            raise ValueError(f"rate must be in [{lo:g}, {hi:g}] Hz, got {self.rate_hz!r}")
         PlantSimConfig(sample_clock=self.sample_clock)
 
     @property

@@ -205,6 +205,9 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     def done(rec: Recording) -> bool:
         if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed", "recorder")):
             return True
+        recorder = procs.get("recorder")
+        if recorder is not None and rec.first_ns is None and recorder.poll() is not None:
+            return True
         if lockstep:
             plant = procs.get("plant_sim", procs.get("composed"))
             if progress is not None:
@@ -251,6 +254,9 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
         tails = {n: (logdir / f"{n}.log").read_text()[-2000:] for n in crashed}
         raise RuntimeError(f"nodes exited with errors {crashed}:\n" +
                            "\n".join(f"--- {n}\n{t}" for n, t in tails.items()))
+    if recorder_code not in (None, 0) and rec.first_ns is None:
+        raise RuntimeError(f"the recorder exited with {recorder_code} before the first sample (the plant "
+                           f"waits for it); {recorder_tail(logdir)}")
     stamps, data = rec.arrays()
     stats_path = logdir / "plant_stats.json"
     plant_stats = json.loads(stats_path.read_text()) if stats_path.exists() else None

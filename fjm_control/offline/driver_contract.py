@@ -19,6 +19,8 @@ from typing import Any, Callable, Generator, Iterable, Sequence
 
 import numpy as np
 
+from fjm_control.core.defaults import COMMAND_TIMEOUT_S, RATE_HZ
+
 JOINT_NAMES = ("hub", "deflection")
 BAD_COMMANDS = ("nan", "inf", "name", "length", "empty")
 """Malformed commands the checker sends: NaN and infinite voltage, a wrong joint name, two
@@ -56,9 +58,9 @@ class Contract:
         """A clamp and a hub limit are declared, as docs/hardware.md section 4 requires on hardware."""
         return self.voltage_limit is not None and self.hub_limit is not None
 
-    rate_hz: float = 1000.0
+    rate_hz: float = RATE_HZ
     voltage_limit: float | None = None
-    command_timeout: float = 0.003
+    command_timeout: float = COMMAND_TIMEOUT_S
     max_command_age: float | None = None
     hub_limit: float | None = None
     probe_volts: float = 1.0

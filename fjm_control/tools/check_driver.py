@@ -27,6 +27,7 @@ import time
 from collections import deque
 from typing import Any, Callable, Generator, Sequence
 
+from fjm_control.core.defaults import COMMAND_TIMEOUT_S, RATE_HZ
 from fjm_control.offline.driver_contract import (
     Context, Contract, Refused, Sample, command_fields, evaluate, format_report, graph_verdict, program, verdict,
 )
@@ -52,8 +53,8 @@ def contract_from(declared: dict[str, float], options: argparse.Namespace) -> Co
     lim = values.get("voltage_limit", 0.0)
     hub = values.get("hub_limit_deg", 0.0)
     age = values.get("max_command_age", 0.0)
-    return Contract(rate_hz=values.get("rate_hz", 1000.0), voltage_limit=lim if lim > 0 else None,
-                    command_timeout=values.get("command_timeout", 0.003),
+    return Contract(rate_hz=values.get("rate_hz", RATE_HZ), voltage_limit=lim if lim > 0 else None,
+                    command_timeout=values.get("command_timeout", COMMAND_TIMEOUT_S),
                     max_command_age=age if age > 0 else None,
                     hub_limit=math.radians(hub) if hub > 0 else None, probe_volts=options.probe_volts,
                     passive_s=options.duration, move=not options.passive, hub=not options.no_hub,

@@ -283,3 +283,17 @@ def test_the_drain_waits_for_each_stamped_topic_not_only_the_joint_states(monkey
     assert not node.drained()
     clock[0] += 0.51
     assert node.drained(), "a topic quiet for drain_quiet_s is not waited for"
+
+
+def test_a_recorder_that_refuses_its_parameters_ends_the_run_at_once_with_its_reason(domain, tmp_path):
+    """The plant holds its first sample for the recorder: one that exits at start-up would
+    otherwise keep the run waiting until its timeout."""
+    from fjm_control.deploy.session import run as run_graph
+    from fjm_control.deploy.spec import RunSpec
+
+    spec = RunSpec("pd_flc", 2.0, out=tmp_path / "run", bag=tmp_path / "bag", realtime=False,
+                   sets=(("recorder", "flush_period", 0.0),))
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match=r"the recorder exited with 2 before the first sample.*flush_period"):
+        run_graph(spec, log=lambda s: None)
+    assert time.monotonic() - t0 < 60.0
