@@ -54,7 +54,6 @@ from typing import Callable
 
 from fjm_control.core.defaults import RATE_RANGE_HZ
 from fjm_control.core import schemes
-from fjm_control.core.graph import SAMPLE_READERS
 from fjm_plant_sim.nodes.plant_sim import PlantSimConfig
 from fjm_plant_sim.stats import GAP_S
 from fjm_control.ros import lifeline
@@ -271,8 +270,7 @@ class KillGraph:
         self.env = ros_env(spec.transport)
         self.env["ROS_LOG_DIR"] = str(logdir / "ros")
         self.realtime, _ = realtime_choice(None, False)
-        readers = sum(n in SAMPLE_READERS for n in NODES) + 1
-        self.overrides = {"plant_sim": {"wait_for_subscribers": readers}}
+        self.overrides = {"plant_sim": {"wait_for_subscribers": RECORD.sample_readers + 1}}
         self.procs: dict[str, subprocess.Popen] = {}
         self.starts: dict[str, int] = {}
 

@@ -13,6 +13,7 @@ reads the file (:mod:`fjm_control.ros.lifeline`): killed, it takes its graph wit
 from __future__ import annotations
 
 import os
+import pathlib
 
 from fjm_control.deploy.environment import policy, transport_env
 from fjm_control.deploy.plan import Launch, launches
@@ -26,8 +27,6 @@ def plan(scheme: str, params_file: str | None = None, environ: dict[str, str] | 
          ) -> tuple[dict[str, str], list[Launch]]:
     """The variables every node of ``scheme``'s launch gets, and its nodes (``params_file`` in
     place of the scheme's file); ValueError for what ``fjm run`` would refuse."""
-    import pathlib
-
     environ = dict(os.environ if environ is None else environ)
     spec = RunSpec(scheme, None, params=pathlib.Path(params_file) if params_file else None)
     r = resolve(spec)

@@ -114,9 +114,9 @@ class Resolved:
     params: pathlib.Path
     docs: tuple[dict, ...]
 
-    def given(self, node: str, recorder: bool = False) -> dict[str, object]:
-        """What the run's parameter files set on ``node`` (the recorder reads only ``params``)."""
-        return files.given(node, list(self.docs[:1] if recorder else self.docs))
+    def given(self, node: str) -> dict[str, object]:
+        """What the run's parameter files set on ``node``."""
+        return files.given(node, list(self.docs))
 
 
 def resolve(spec: RunSpec) -> Resolved:
