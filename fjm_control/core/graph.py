@@ -17,7 +17,8 @@ class Executable:
     ``module`` holds its ``main()``; ``node_class`` names the Node subclass that
     ``composed`` can build in its own process (None: not composable);
     ``reads_samples``: it answers every plant sample; ``rt_priority``: its
-    SCHED_FIFO priority with ``fjm run --realtime``; ``stops_last``: when its launcher dies
+    SCHED_FIFO priority with ``fjm run --realtime`` (0: none, and its memory unlocked: it is no
+    part of the loop); ``stops_last``: when its launcher dies
     (:mod:`fjm_control.ros.lifeline`) it stops only once its sources are quiet: the plant or a
     driver after its command sources, leaving the watchdog's 0 V applied, the recorder after every
     stream it records, as ``fjm run`` orders a stop.
@@ -40,9 +41,11 @@ EXECUTABLES: dict[str, Executable] = {
     "mixer": Executable("fjm_control.nodes.mixer", "MixerNode"),
     "recorder": Executable("fjm_control.nodes.recorder", rt_priority=40, stops_last=True),
     "composed": Executable("fjm_control.nodes.composed", rt_priority=60),
+    "fjm_live": Executable("fjm_control.nodes.live", rt_priority=0),
 }
 """Every node executable. The sample clock runs above the controllers, the recorder below them
-(it must keep up, not preempt the loop)."""
+(it must keep up, not preempt the loop), the live view at normal priority (it takes what the loop
+leaves)."""
 
 SAMPLE_READERS = tuple(name for name, e in EXECUTABLES.items() if e.reads_samples)
 """Nodes that read every plant sample; with the reference node and the recorder, the plant

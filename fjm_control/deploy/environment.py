@@ -145,12 +145,13 @@ def cpu_latency_choice(asked: bool | None) -> tuple[bool, str]:
 def realtime_env(name: str, on: bool, gc_mode: str, pin: bool = False, cpu_latency: bool = False,
                  lock: str | None = None) -> dict[str, str]:
     """The real-time variables of executable ``name``'s process (:mod:`fjm_control.ros.realtime`):
-    its ``rt_priority`` when ``on`` (``pin``: the plant alone on the last CPU, the rest on the
+    its ``rt_priority`` when ``on`` and it has one (``pin``: the plant alone on the last CPU, the rest on the
     others), its memory ``lock`` mode if given (``off`` when not ``on``), a 0 µs CPU latency request with
     ``cpu_latency``, and ``gc_mode`` unless ``normal``."""
     out: dict[str, str] = {}
     if cpu_latency:
         out[CPU_LATENCY_ENV] = "0"
+    on = on and EXECUTABLES[name].rt_priority > 0
     if lock is not None:
         out[LOCK_ENV] = lock if on else "off"
     if on:

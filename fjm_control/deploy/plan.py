@@ -16,7 +16,7 @@ import json
 import pathlib
 
 from fjm_control.core.defaults import RATE_HZ, REALTIME_LEAD_S, margin_settings
-from fjm_control.core.graph import EXECUTABLES
+from fjm_control.core.graph import COMPOSABLE, EXECUTABLES
 from fjm_control.deploy.spec import Resolved, RunSpec
 
 LOCKSTEP_TIMEOUT_S = 60.0
@@ -44,8 +44,9 @@ def margin_ms(spec: RunSpec) -> float:
 
 def observers(spec: RunSpec, launcher_reads: bool) -> int:
     """Joint-state readers outside the scheme's nodes that the plant waits for: the launcher's own
-    (``fjm run`` records the response; a launch file has none) and the recorder's."""
-    return int(launcher_reads) + (spec.bag is not None)
+    (``fjm run`` records the response; a launch file has none), the recorder's and the live
+    view's (each would otherwise count in place of a controller not yet matched)."""
+    return int(launcher_reads) + (spec.bag is not None) + (spec.live is not None)
 
 
 def node_sets(node: str, r: Resolved, logdir: pathlib.Path | None, launcher_reads: bool = True) -> dict[str, object]:
@@ -68,6 +69,12 @@ def node_sets(node: str, r: Resolved, logdir: pathlib.Path | None, launcher_read
         for name, value in margin_settings(margin_ms(spec), spec.rate).items():
             if name not in given:
                 sets[name] = value
+    if node == "fjm_live":
+        sets |= {"port": spec.live, "delay_margin_ms": float(margin_ms(spec))}
+        if spec.live_host is not None:
+            sets["host"] = spec.live_host
+        if logdir is not None:
+            sets["stats_file"] = str(logdir / "live_stats.json")
     if node == "mixer" and logdir is not None:
         sets["stats_file"] = str(logdir / "mixer_stats.json")
     if node == "recorder":
@@ -146,7 +153,7 @@ def node_args(node: str, r: Resolved, logdir: pathlib.Path | None, overrides: di
 
 def composed_args(r: Resolved, logdir: pathlib.Path | None, nodes: tuple[str, ...] | None = None) -> list[str]:
     """Arguments of the ``composed`` entry point: each node's settings prefixed with its name."""
-    nodes = nodes if nodes is not None else tuple(n for n in r.spec.nodes if n != "recorder")
+    nodes = nodes if nodes is not None else tuple(n for n in r.spec.nodes if n in COMPOSABLE)
     args = ["--scheme", r.spec.scheme, "--nodes", ",".join(nodes), "--ros-args", "--params-file", str(r.params)]
     for extra in r.spec.extra_params:
         args += ["--params-file", str(extra)]

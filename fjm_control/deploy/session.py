@@ -4,6 +4,7 @@ nodes stopped in order (the plant after its command sources, the recorder last),
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import os
 import signal
@@ -14,9 +15,10 @@ from typing import Callable
 
 import numpy as np
 
-from fjm_control.core.graph import EXECUTABLES
+from fjm_control.core.graph import COMPOSABLE, EXECUTABLES
 from fjm_control.deploy import logdirs
 from fjm_control.deploy.environment import policy, ros_env
+from fjm_control.deploy.live import free_port, live_summary, live_url
 from fjm_control.deploy.plan import (DRIVER_SETTINGS, LOCKSTEP_ACK_WAIT_S, composed_args, driver_disagreements,
                                      margin_ms, node_args)
 from fjm_control.deploy.processes import command, cpu_seconds, crashed_nodes, memory_of, node_names, stop_all
@@ -207,6 +209,9 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     spec = r.spec
     if spec.duration is None:
         raise ValueError("fjm run needs a duration")
+    if spec.live is not None:
+        r = Resolved(dataclasses.replace(spec, live=free_port(spec.live_host, spec.live)), r.params, r.docs)
+        spec = r.spec
     scheme, duration, lockstep, out, bag = spec.scheme, spec.duration, spec.lockstep, spec.out, spec.bag
     logdir = out / "logs" if out is not None else logdirs.new_dir("run")
     logdir.mkdir(parents=True, exist_ok=True)
@@ -324,13 +329,18 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
             waiting["started"] = time.monotonic()
             launches = {name: command(name) + node_args(name, r, logdir) for name in names}
             if spec.composed:
-                launches = {"composed": command("composed") + composed_args(r, logdir, names)}
+                inside = tuple(n for n in names if n in COMPOSABLE)
+                launches = {"composed": command("composed") + composed_args(r, logdir, inside)} | {
+                    n: cmd for n, cmd in launches.items() if n not in inside}
             if bag is not None and "recorder" not in procs:
                 launches["recorder"] = command("recorder") + node_args("recorder", r, logdir)
             launches |= {name: argv for name, (argv, _) in beside.items()}
             launch(launches)
             log(f"fjm run: {scheme}, {'lock-step' if lockstep else 'real-time'}, {duration:g} s; "
                 f"nodes {', '.join(procs)}; {pol.describe()}; logs in {logdir}")
+            if spec.live is not None:
+                log(f"fjm run: live view on {live_url(spec)} (Foxglove: Open connection, Foxglove WebSocket; "
+                    f"layout config/fjm_live_layout.json)")
             return
         if not warm and rec.last_ns is not None and rec.last_ns - rec.first_ns > 1_000_000_000 \
                 and time.monotonic() - waiting["started"] > 1.0:
@@ -442,6 +452,8 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     elif rec.answers is not None:
         result["run"]["plant"] = reader_health(stamps, data[:, 4], rec.arrived, rec.answers, start, end,
                                                1.0 / rate)
+    if spec.live is not None:
+        result["run"]["live"] = live_summary(logdir / "live_stats.json", live_url(spec))
     mixer_stats = logdir / "mixer_stats.json"
     if mixer_stats.exists():
         result["run"]["mixer"] = json.loads(mixer_stats.read_text())

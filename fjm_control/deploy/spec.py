@@ -10,6 +10,7 @@ import pathlib
 from fjm_control.core import schemes
 from fjm_control.core.defaults import RATE_HZ, RATE_RANGE_HZ
 from fjm_control.core.graph import EXECUTABLES
+from fjm_control.core.live import check_host
 from fjm_control.deploy import files
 from fjm_control.deploy.environment import GC_MODES, LOCK_MODES, PUBLICATION_MODES, TRANSPORTS
 
@@ -37,7 +38,9 @@ class RunSpec:
     ``cpu_latency``: a 0 µs CPU latency request in every node (None: off); ``lock_memory``: how
     a real-time node locks its memory (:data:`~fjm_control.ros.realtime.LOCK_MODES`; None:
     ``touched`` where permitted); ``accept_driver``:
-    with an external plant, go on when its settings disagree with the scheme's needs.
+    with an external plant, go on when its settings disagree with the scheme's needs; ``live``:
+    also serve the run to the Foxglove app (``fjm_live``) on this TCP port (0: any free one), bound
+    to ``live_host`` (None: 127.0.0.1).
     """
 
     scheme: str
@@ -61,6 +64,8 @@ class RunSpec:
     sets: tuple[tuple[str, str, object], ...] = ()
     accept_driver: bool = False
     lock_memory: str | None = None
+    live: int | None = None
+    live_host: str | None = None
 
     def __post_init__(self) -> None:
         schemes.get(self.scheme)
@@ -88,6 +93,12 @@ class RunSpec:
             raise ValueError(f"publication must be one of {', '.join(PUBLICATION_MODES)}, got {self.publication!r}")
         if self.lock_memory is not None and self.lock_memory not in LOCK_MODES:
             raise ValueError(f"lock_memory must be one of {', '.join(LOCK_MODES)}, got {self.lock_memory!r}")
+        if self.live is not None and not (type(self.live) is int and 0 <= self.live <= 65535):
+            raise ValueError(f"the live view's port must be an integer in [0, 65535], got {self.live!r}")
+        if self.live_host is not None:
+            if self.live is None:
+                raise ValueError("--live-host needs --live")
+            check_host(self.live_host)
         lo, hi = RATE_RANGE_HZ
         if self.rate_hz is not None and not (lo <= self.rate_hz <= hi):
             raise ValueError(f"rate must be in [{lo:g}, {hi:g}] Hz, got {self.rate_hz!r}")
@@ -106,10 +117,10 @@ class RunSpec:
 
     @property
     def nodes(self) -> tuple[str, ...]:
-        """The scheme's node executables this run starts (the plant only for ``plant_sim``), and
-        the recorder with a bag."""
+        """The scheme's node executables this run starts (the plant only for ``plant_sim``), the
+        live view with ``live``, and the recorder with a bag."""
         names = tuple(n for n in self.record.nodes if self.plant == "plant_sim" or n != "plant_sim")
-        return names + (("recorder",) if self.bag is not None else ())
+        return names + (("fjm_live",) if self.live is not None else ()) + (("recorder",) if self.bag is not None else ())
 
 
 @dataclasses.dataclass(frozen=True)

@@ -93,6 +93,15 @@ RUN_RECORDER_QOS = QoSProfile(
 """Joint states as ``fjm run`` reads them in its own process: reliable, with 5 s of reader
 history at 1 kHz, since that process also starts, polls and stops the nodes."""
 
+LIVE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE,
+)
+"""Loop topics as the live view (``fjm_live``) reads them: best-effort, so no writer of the loop
+ever waits for its acknowledgements or repairs a sample for it (a reliable writer's exit waits for
+its reliable readers); 0.1 s of reader history at 1 kHz, beyond which a view that fell behind
+loses the oldest."""
+
 ROSOUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL,

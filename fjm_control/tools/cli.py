@@ -20,6 +20,7 @@ COMMANDS = {
     "report": ("fjm_control.tools.report", "metrics and figures of a recorded rosbag2 run, one row per step"),
     "reindex": ("fjm_control.tools.reindex", "make a bag whose recorder died before closing it readable again"),
     "param-docs": ("fjm_control.tools.param_docs", "write (or --check) the parameter tables of docs/interfaces.md"),
+    "live-layout": ("fjm_control.tools.live_layout", "write (or --check) the Foxglove layout of the live view"),
     "identify": ("fjm_control.tools.identify", "estimate the deflection mode from a bag; rank and write shapers"),
     "link-profile": ("fjm_control.tools.twohost", "the Fast DDS profile of one host of a two-host deployment"),
 }

@@ -25,6 +25,7 @@ NODES = {
     "nc_flc": ("fjm_control.nodes.nc_flc", "NCFLCNode"),
     "mixer": ("fjm_control.nodes.mixer", "MixerNode"),
     "recorder": ("fjm_control.nodes.recorder", "RecorderNode"),
+    "fjm_live": ("fjm_control.nodes.live", "LiveNode"),
 }
 """The tables, in order: a heading and the node class whose parameters it lists (the rig's are
 those of both entry points; ``autostart`` is ``fjm_driver``'s alone)."""

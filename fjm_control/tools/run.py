@@ -21,6 +21,7 @@ import sys
 
 from fjm_control.core import schemes
 from fjm_control.core.defaults import RATE_HZ
+from fjm_control.core.live import DEFAULT_PORT
 from fjm_control.deploy.environment import LOCK_MODES, PUBLICATION_ENV, PUBLICATION_MODES, TRANSPORTS
 from fjm_control.deploy.session import run
 from fjm_control.deploy.spec import PLANTS, RunSpec, resolve
@@ -97,6 +98,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cpu-latency", action=argparse.BooleanOptionalAction, default=None,
                     help="every node holds a 0 us CPU latency request (/dev/cpu_dma_latency: idle CPUs poll, "
                          "never halt) while it runs; default: off (docs/interfaces.md, Real-time settings)")
+    ap.add_argument("--live", nargs="?", type=int, const=DEFAULT_PORT, default=None, metavar="PORT",
+                    help=f"also serve the run to the Foxglove app (fjm_live) on this port (default {DEFAULT_PORT}; "
+                         f"0: any free one), on this machine only unless --live-host says otherwise")
+    ap.add_argument("--live-host", default=None, metavar="ADDRESS",
+                    help="the address the live view binds instead of 127.0.0.1 (e.g. 0.0.0.0: every interface; "
+                         "whoever reaches it can watch and retune the run, docs/deployment.md)")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print
@@ -105,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
                        transport=a.transport, publication=a.publication, cpu_latency=a.cpu_latency,
                        sets=tuple(parse_set(s) for s in a.sets), accept_driver=a.accept_driver,
-                       lock_memory=a.lock_memory)
+                       lock_memory=a.lock_memory, live=a.live, live_host=a.live_host)
         resolved = resolve(spec)
         with bar(spec.duration, "fjm run", enabled=not a.json, unit="s") as shown:
             result = run(resolved, log if a.json else shown.write, progress=lambda s: shown.update(s - shown.n))
@@ -157,6 +164,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"memory of the nodes: {graph['peak_rss_mb']:.0f} MB resident at peak, "
               f"{graph.get('locked_mb', 0.0):.0f} MB locked (memory locked: {r['realtime']['lock_memory']}; "
               f"each node in run.memory_mb of --json)")
+    live = r.get("live")
+    if live is not None:
+        print(f"live view {live['url']}: " + (live["error"] if "error" in live else ", ".join(
+            f"{t} {c['messages']}" + (f" ({c['rate_hz']:.0f} Hz)" if c["rate_hz"] is not None else "")
+            for t, c in live["channels"].items())))
     refused = {who: kinds for who, kinds in r.get("bad_input", {}).items() if kinds}
     if refused:
         print("input refused: " + "; ".join(
