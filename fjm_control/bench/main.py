@@ -88,8 +88,12 @@ the test suite, each run's figures against its bag's (:mod:`fjm_control.bench.dr
 beside its loop figures (:mod:`fjm_control.bench.memory`):
 ``memory.cases.<touched|all|normal>[]`` (each run's figures of (c), with ``memory_mb``).
 
+(m) The loop with the live view served to a client reading every channel, beside the same run
+without it (:mod:`fjm_control.bench.live_view`): ``live_view.cases.<without|with>[]`` (each run's
+figures of (c); with the view, ``client``: the messages it received per channel and their span).
+
 ``--only PART,...`` runs some parts: ``core`` (a, b), ``graph`` (c-e), ``stalls``, ``link``,
-``recorded``, ``drivers``, ``hops``, ``floors``, ``memory``.
+``recorded``, ``drivers``, ``hops``, ``floors``, ``memory``, ``live``.
 """
 
 from __future__ import annotations
@@ -117,6 +121,7 @@ from fjm_control.bench.floors import CASES as FLOOR_CASES, PERIOD_S as FLOOR_PER
 from fjm_control.bench.floors import bench_floors, busy_loops, floors_table
 from fjm_control.bench.drivers import DRIVERS_S, bench_drivers, drivers_table, plants as driver_plants
 from fjm_control.bench.memory import CASES as MEMORY_CASES, MEMORY_S, bench_memory, memory_table
+from fjm_control.bench.live_view import CASES as LIVE_VIEW_CASES, LIVE_S, bench_live_view, live_view_table
 from fjm_control.bench.hops import bench_hops, hops_table
 from fjm_control.tools.progress import bar
 from fjm_control.bench.stalls import bench_stalls, planned_s as stalls_planned_s, stall_table
@@ -147,6 +152,8 @@ class Settings:
     driver_runs: int = 10
     memory_runs: int = 5
     memory_s: float = MEMORY_S
+    live_view_runs: int = 5
+    live_view_s: float = LIVE_S
     hops_s: float = 30.0
     floors_s: float = 30.0
 
@@ -168,10 +175,10 @@ FULL = Settings(ours_inputs=2000, ours_repeats=7, sk_inputs=100, sk_repeats=3, o
 QUICK = Settings(ours_inputs=500, ours_repeats=3, sk_inputs=15, sk_repeats=2, offline_repeats=2,
                  graph_s=3.0, scale_s=2.0, variants=("separate", "separate_bag", "composed"), stall_kills=4,
                  link_s=2.0, link_delays_ms=(4.0,), recorded_runs=1, driver_runs=1, memory_runs=1, memory_s=3.0, hops_s=3.0,
-                 floors_s=3.0)
+                 floors_s=3.0, live_view_runs=1, live_view_s=3.0)
 
-PARTS = ("core", "graph", "floors", "stalls", "link", "recorded", "drivers", "memory", "hops")
-"""What ``--only`` selects: (a)-(b), (c)-(e), (j), (f), (g), (h), (k), (l), (i), in the order they run."""
+PARTS = ("core", "graph", "floors", "stalls", "link", "recorded", "drivers", "memory", "live", "hops")
+"""What ``--only`` selects: (a)-(b), (c)-(e), (j), (f), (g), (h), (k), (l), (m), (i), in the order they run."""
 HOP_CASES: dict[str, dict] = {"separate": {}, "separate_bag": {"bag": True}, "composed": {"composed": True},
                               "composed_bag": {"composed": True, "bag": True}}
 """Part (i)'s traced runs (:func:`_live` settings): the two targets' configurations, with and
@@ -550,6 +557,8 @@ def report(res: dict) -> str:
         lines += ["", *drivers_table(res["drivers"])]
     if "memory" in res:
         lines += ["", *memory_table(res["memory"])]
+    if "live_view" in res:
+        lines += ["", *live_view_table(res["live_view"])]
     if "hops" in res:
         lines += ["", *hops_table(res["hops"])]
     if "floors" in res:
@@ -570,7 +579,7 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
         raise ValueError(f"unknown bench part(s) {', '.join(sorted(unknown))}; known: {', '.join(PARTS)}")
     if not live:
         if only is not None and parts - {"core"}:
-            raise ValueError("the graph, floors, stalls, link, recorded, drivers, memory and hops parts are live: they "
+            raise ValueError("the graph, floors, stalls, link, recorded, drivers, memory, live and hops parts are live: they "
                              "need live")
         parts = frozenset({"core"})
     cfg = QUICK if quick else FULL
@@ -590,6 +599,8 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
         planned += len(driver_plants()) * cfg.driver_runs * (DRIVERS_S + DRIVER_OVERHEAD_S)
     if "memory" in parts:
         planned += len(MEMORY_CASES) * cfg.memory_runs * (cfg.memory_s + LIVE_OVERHEAD_S)
+    if "live" in parts:
+        planned += len(LIVE_VIEW_CASES) * cfg.live_view_runs * (cfg.live_view_s + LIVE_OVERHEAD_S)
     if "hops" in parts:
         planned += len(HOP_CASES) * (cfg.hops_s + LIVE_OVERHEAD_S)
     if "floors" in parts:
@@ -621,6 +632,9 @@ def run(quick: bool = False, live: bool = True, show_progress: bool = False,
         if "memory" in parts:
             res["memory"] = bench_memory(cfg.memory_runs, cfg.memory_s, _live,
                                          lambda: progress.update(cfg.memory_s + LIVE_OVERHEAD_S))
+        if "live" in parts:
+            res["live_view"] = bench_live_view(cfg.live_view_runs, cfg.live_view_s, _live,
+                                               lambda: progress.update(cfg.live_view_s + LIVE_OVERHEAD_S))
         if "hops" in parts:
             res["hops"] = bench_hops(cfg.hops_s, HOP_CASES, _live,
                                      lambda: progress.update(cfg.hops_s + LIVE_OVERHEAD_S))

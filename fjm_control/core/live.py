@@ -103,12 +103,31 @@ def angles(hub: float, deflection: float, reference: float | None) -> dict[str, 
     return out
 
 
-def latency(stamp_ns: int, arrived_ns: int, margin_ms: float) -> dict[str, float]:
-    """One :data:`LATENCY` message: the applied command for the sample stamped ``stamp_ns`` arrived
-    at ``arrived_ns`` (ns, the plant's time base: wall time in a real-time run), beside the delay
-    margin (ms). What the plant measures (receive time minus stamp), taken where the view reads it:
-    a view that is behind shows more than the plant saw, never less."""
-    return {"latency_ms": (arrived_ns - stamp_ns) * 1e-6, "delay_margin_ms": margin_ms}
+class LatencyPairs:
+    """The command latency per sample from the publication times of a sample and of the applied
+    command stamped like it (ns, the middleware's source timestamps, one clock where plant and
+    mixer share a host): the plant's own measure (receipt minus stamp) less the sample's
+    publication delay and the last hop. The newest ``keep`` samples are held; a sample's first
+    command counts."""
+
+    def __init__(self, margin_ms: float, keep: int = 4096) -> None:
+        self.margin_ms = margin_ms
+        self.keep = keep
+        self._sent: dict[int, int] = {}
+
+    def sample(self, stamp_ns: int, sent_ns: int) -> None:
+        """Sample ``stamp_ns`` was published at ``sent_ns``."""
+        self._sent[stamp_ns] = sent_ns
+        if len(self._sent) > self.keep:
+            del self._sent[next(iter(self._sent))]
+
+    def answer(self, stamp_ns: int, sent_ns: int) -> dict[str, float] | None:
+        """The :data:`LATENCY` message of the command for sample ``stamp_ns`` published at
+        ``sent_ns``; None when that sample was not seen or was answered already."""
+        published = self._sent.pop(stamp_ns, None)
+        if published is None:
+            return None
+        return {"latency_ms": (sent_ns - published) * 1e-6, "delay_margin_ms": self.margin_ms}
 
 
 def parameter_name(node: str, name: str) -> str:

@@ -27,7 +27,6 @@ import json
 import math
 import os
 import threading
-import time
 from typing import Any, Callable
 
 try:
@@ -47,9 +46,9 @@ from std_srvs.srv import Trigger
 from fjm_control.core.cdr import cdr_header_stamp_ns, decode_joint_state
 from fjm_control.core.live import (
     ANGLES, DERIVED, FORWARDED, LATENCY, LOOPBACK, NOT_SERVED, SERVED_NODES, SHAPED, LiveConfig, angles,
-    check_host, coerce, is_loopback, latency, parameter_name, split_parameter_name,
+    check_host, coerce, is_loopback, LatencyPairs, parameter_name, split_parameter_name,
 )
-from fjm_control.core.messages import BadMessage, read_command, read_joint_state, read_reference, read_schedule
+from fjm_control.core.messages import BadMessage, read_joint_state, read_reference, read_schedule
 from fjm_control.core.params import declared_names
 from fjm_control.core.topics import JOINT_STATES, REFERENCE, REFERENCE_SHAPED, SCHEDULE_TYPE, VOLTAGE_CMD
 from fjm_control.io.bag import typestore_of
@@ -60,7 +59,9 @@ from fjm_control.ros.qos import LIVE_QOS, SCHEDULE_READER_QOS
 from fjm_control.ros.spin import run_node
 
 RESET = "/fjm/reset"
-CALL_TIMEOUT_S = 2.0
+TIMED = (JOINT_STATES, VOLTAGE_CMD)
+"""The topics read on the timing node in a real-time run (:meth:`LiveNode._time_commands`)."""
+CALL_TIMEOUT_S = 5.0
 """s the view waits for a node's parameter or reset service to answer a client's request."""
 _KINDS = {ParameterType.PARAMETER_BOOL: ("bool", "bool_value"),
           ParameterType.PARAMETER_INTEGER: ("integer", "integer_value"),
@@ -79,8 +80,9 @@ def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str
 
 def _call(client: Any, request: Any, timeout: float = CALL_TIMEOUT_S) -> Any:
     """``client``'s answer to ``request``, waited for from a thread the executor does not run
-    (the server's); TimeoutError when the service is absent or slow."""
-    if not client.service_is_ready():
+    (the server's): the service may take ``timeout`` s to appear and as long to answer;
+    TimeoutError when it does not."""
+    if not client.wait_for_service(timeout_sec=timeout):
         raise TimeoutError(f"{client.srv_name} is not on the graph")
     done = threading.Event()
     future = client.call_async(request)
@@ -169,14 +171,8 @@ class LiveNode(Node, FjmNode):
         ns = self.get_namespace().rstrip("/")
         self.remotes = {f"{ns}/{name}": _Remote(self, f"{ns}/{name}") for name in served}
         self.reset_client = self.create_client(Trigger, RESET)
-        try:
-            self.server = foxglove.start_server(
-                name="fjm", host=host, port=c.port, capabilities=[Capability.Parameters, Capability.Services],
-                server_listener=_Listener(self), supported_encodings=["json"], services=[self._reset_service()],
-                message_backlog_size=c.backlog)
-        except Exception as exc:
-            raise ValueError(f"fjm_live: cannot serve on {host}:{c.port}: {exc}") from None
-        self.port = self.server.port
+        # Every channel exists before the server starts: a client that connects while one is being
+        # added can be advertised it and have its subscription refused ("Unknown channel ID").
         store = typestore_of("kilted")
         self.channels = {}
         for topic, msgtype in FORWARDED.items():
@@ -187,7 +183,21 @@ class LiveNode(Node, FjmNode):
                 metadata={"rate": "every message the graph delivered to fjm_live"})
         for topic, schema in DERIVED.items():
             self.channels[topic] = foxglove.Channel(topic, schema=schema, metadata={"rate": "one per sample"})
+        try:
+            self.server = foxglove.start_server(
+                name="fjm", host=host, port=c.port, capabilities=[Capability.Parameters, Capability.Services],
+                server_listener=_Listener(self), supported_encodings=["json"], services=[self._reset_service()],
+                message_backlog_size=c.backlog)
+        except Exception as exc:
+            raise ValueError(f"fjm_live: cannot serve on {host}:{c.port}: {exc}") from None
+        self.port = self.server.port
+        self._timing = None
+        self.latency = LatencyPairs(c.delay_margin_ms)
+        if self.timed:
+            self._time_commands()
         for topic, msgtype in FORWARDED.items():
+            if topic in TIMED and self.timed:
+                continue
             if msgtype == SCHEDULE_TYPE:
                 self.create_subscription(Float64MultiArray, topic, self.on_schedule, SCHEDULE_READER_QOS,
                                          raw=True)
@@ -207,36 +217,80 @@ class LiveNode(Node, FjmNode):
             "std_srvs/srv/Trigger", request=schema("std_srvs/srv/Trigger_Request", _TRIGGER_REQUEST),
             response=schema("std_srvs/srv/Trigger_Response", _TRIGGER_RESPONSE)), handler=self.on_reset)
 
-    def _reader(self, topic: str) -> Callable[[bytes], None]:
+    def _reader(self, topic: str) -> Callable[..., None]:
+        """The callback of ``topic``'s reader: samples and the shaped reference are read as the
+        controllers read them (a refused one is counted, not sent), commands go as they come. On
+        the timing node (``info``: the middleware's message info) the samples' and the applied
+        commands' publication times give each command's latency, which no delay of this node
+        changes."""
         log = self._log
-        margin = self.config.delay_margin_ms
-        timed = self.timed
+        pairs = self.latency
         samples = topic == JOINT_STATES
-        answers = topic == VOLTAGE_CMD
         shaped = topic == REFERENCE_SHAPED
+        applied = topic == VOLTAGE_CMD
 
-        def cb(data: bytes) -> None:
-            try:
-                msg = decode_joint_state(data)
-                stamp = cdr_header_stamp_ns(data)
-                if samples:
-                    state = read_joint_state(msg)
-                elif shaped:
-                    value = read_reference(msg)
-                else:
-                    read_command(msg)
-            except BadMessage as exc:
-                self.bad(str(exc), topic)
+        def cb(data: bytes, info: dict | None = None) -> None:
+            stamp = cdr_header_stamp_ns(data)
+            if stamp is None:
+                self.bad("message layout", topic)
                 return
+            if samples or shaped:
+                try:
+                    msg = decode_joint_state(data)
+                    value = read_joint_state(msg) if samples else read_reference(msg)
+                except BadMessage as exc:
+                    self.bad(str(exc), topic)
+                    return
             log(topic, data, stamp)
             if samples:
                 ref = self.schedule(stamp * 1e-9) if self.schedule is not None else None
-                log(ANGLES, angles(state[0], state[1], ref), stamp)
+                log(ANGLES, angles(value[0], value[1], ref), stamp)
+                if info is not None:
+                    pairs.sample(stamp, info["source_timestamp"])
             elif shaped:
                 log(SHAPED, {"shaped_reference_deg": math.degrees(value)}, stamp)
-            elif answers and timed:
-                log(LATENCY, latency(stamp, time.time_ns(), margin), stamp)
+            elif applied and info is not None:
+                m = pairs.answer(stamp, info["source_timestamp"])
+                if m is not None:
+                    log(LATENCY, m, stamp)
         return cb
+
+    def _time_commands(self) -> None:
+        """Read the samples and the applied commands on a node of their own, spun by a
+        SingleThreadedExecutor in a thread: its callbacks get each message's publication time (the
+        EventsExecutor's give no message info)."""
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._timing = Node("fjm_live_timing", namespace=self.get_namespace(), context=self.context,
+                            start_parameter_services=False, enable_rosout=False)
+        for topic in TIMED:
+            reader = self._reader(topic)
+            self._timing.create_subscription(JointState, topic, lambda data, info, r=reader: r(data, info),
+                                             LIVE_QOS, raw=True)
+        self._timing_executor = SingleThreadedExecutor(context=self.context)
+        self._timing_executor.add_node(self._timing)
+        self._timing_stop = threading.Event()
+
+        def spin() -> None:
+            while not self._timing_stop.is_set():
+                try:
+                    self._timing_executor.spin_once(timeout_sec=0.1)
+                except Exception:
+                    if self._timing_stop.is_set() or not self.context.ok():
+                        return
+                    raise
+
+        self._timing_thread = threading.Thread(target=spin, name="fjm_live_timing", daemon=True)
+        self._timing_thread.start()
+
+    def _stop_timing(self) -> None:
+        if self._timing is None:
+            return
+        self._timing_stop.set()
+        self._timing_thread.join(timeout=2.0)
+        self._timing_executor.shutdown(timeout_sec=1.0)
+        self._timing.destroy_node()
+        self._timing = None
 
     def _log(self, topic: str, message: Any, log_time: int) -> None:
         """Send ``message`` on ``topic``'s channel at ``log_time`` (ns) and count it."""
@@ -328,10 +382,12 @@ class LiveNode(Node, FjmNode):
                 "bad_input": dict(self.bad.counts)}
 
     def destroy_node(self) -> None:
+        self._stop_timing()
         self.server.stop()
         super().destroy_node()
 
     def on_exit(self) -> None:
+        self._stop_timing()
         self.server.stop()
         stats = self.statistics()
         if self.stats_file:
@@ -344,11 +400,22 @@ class LiveNode(Node, FjmNode):
                                ", ".join(f"{t} {c['messages']}" for t, c in stats["channels"].items()))
 
 
+def nice_threads(increment: int) -> None:
+    """Every thread of this process ``increment`` nicer (Linux nices a thread at a time; threads
+    started later inherit their creator's)."""
+    for tid in map(int, os.listdir("/proc/self/task")):
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + increment))
+        except OSError:
+            pass
+
+
 def own_process() -> LiveNode:
-    """A live view with its process to itself (``fjm_live``'s entry point), niced by ``niceness``."""
+    """A live view with its process to itself (``fjm_live``'s entry point), every thread niced by
+    ``niceness``."""
     node = LiveNode()
     if node.config.niceness > 0:
-        os.nice(node.config.niceness)
+        nice_threads(node.config.niceness)
     return node
 
 

@@ -8,7 +8,7 @@ import math
 import pytest
 
 from fjm_control.core.live import (
-    ANGLES, DERIVED, FORWARDED, LATENCY, LiveConfig, angles, check_host, coerce, is_loopback, latency,
+    ANGLES, DERIVED, FORWARDED, LATENCY, LatencyPairs, LiveConfig, angles, check_host, coerce, is_loopback,
     parameter_name, split_parameter_name,
 )
 from fjm_control.core.topics import TOPIC_TYPES
@@ -31,10 +31,18 @@ def test_angles_are_degrees_with_the_tip_the_sum_of_hub_and_deflection():
     assert "reference_deg" not in angles(0.1, 0.0, None)
 
 
-def test_latency_is_arrival_after_the_stamp_beside_the_margin():
-    m = latency(1_000_000_000, 1_000_750_000, 5.0)
+def test_latency_is_the_commands_publication_after_its_samples_beside_the_margin():
+    pairs = LatencyPairs(5.0, keep=3)
+    pairs.sample(1_000_000, 10_000_000)
+    m = pairs.answer(1_000_000, 10_750_000)
     assert m == {"latency_ms": pytest.approx(0.75), "delay_margin_ms": 5.0}
     assert set(m) == set(DERIVED[LATENCY]["properties"])
+    assert pairs.answer(1_000_000, 11_000_000) is None  # answered already
+    assert pairs.answer(2_000_000, 11_000_000) is None  # never seen
+    for k in range(5):
+        pairs.sample(k, 100 + k)
+    assert pairs.answer(0, 200) is None and pairs.answer(1, 200) is None  # beyond the newest 3
+    assert pairs.answer(4, 204)["latency_ms"] == pytest.approx(100e-6)
 
 
 def test_parameter_names_round_trip_and_other_forms_are_refused():

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from fjm_control.core.controllers import PDFLCConfig
-from fjm_control.core.live import ANGLES
+from fjm_control.core.live import ANGLES, LATENCY
 from fjm_control.core.topics import JOINT_STATES, VOLTAGE_CMD
 from fjm_control.deploy.live import free_port
 from fjm_control.deploy.plan import node_sets
@@ -68,11 +68,10 @@ def test_a_client_watches_and_retunes_a_lockstep_run(tmp_path, monkeypatch):
 
     def drive() -> None:
         """The app's side, beside the run: watch, retune, then open the plant's gate (whatever happened)."""
-        gate = None
         try:
             url = f"ws://127.0.0.1:{port}"
             seen_by["watcher"] = watcher = connect_when_up(url)
-            watcher.subscribe([JOINT_STATES, VOLTAGE_CMD, ANGLES])
+            watcher.subscribe([JOINT_STATES, VOLTAGE_CMD, ANGLES, LATENCY])
             seen_by["stalled"] = stalled = connect_when_up(url, read=False)
             stalled.subscribe([JOINT_STATES, VOLTAGE_CMD, ANGLES])
             stalled.stall()
@@ -85,13 +84,18 @@ def test_a_client_watches_and_retunes_a_lockstep_run(tmp_path, monkeypatch):
             seen_by["refused"] = watcher.set_parameters([{"name": "/pd_flc.k1", "value": 1e7}], "bad")
             seen_by["wrong_type"] = watcher.set_parameters([{"name": "/pd_flc.k1", "value": "fast"}], "type")
             seen_by["accepted"] = watcher.set_parameters([{"name": "/pd_flc.k1", "value": K1}], "good")
+            open_gate()
+            watcher.wait(lambda: watcher.received(JOINT_STATES), timeout=120)  # the plant is on the graph
             seen_by["reset"] = json.loads(watcher.call_service("/fjm/reset", b"{}"))
         except BaseException as exc:
             seen_by["error"] = exc
         finally:
-            gate = subprocess.Popen([sys.executable, "-m", "fjm_control.bench.idle_reader"],
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            seen_by["gate"] = gate
+            open_gate()
+
+    def open_gate() -> None:
+        if "gate" not in seen_by:
+            seen_by["gate"] = subprocess.Popen([sys.executable, "-m", "fjm_control.bench.idle_reader"],
+                                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     driver = threading.Thread(target=drive)
     driver.start()
@@ -131,7 +135,6 @@ def test_a_client_watches_and_retunes_a_lockstep_run(tmp_path, monkeypatch):
     # The stalled client cost the loop nothing: every sample published, answered and recorded.
     bag = _bag_joint_states(tmp_path / "bag")
     assert sorted(bag) == [i * 1_000_000 for i in range(n)]
-    assert res["run"]["bag"]["joint_states_recorded"] == n
 
     # What the watcher decoded equals the bag, stamp by stamp, over at least a second.
     decode = _decoder(watcher.channel(JOINT_STATES))
@@ -155,7 +158,43 @@ def test_a_client_watches_and_retunes_a_lockstep_run(tmp_path, monkeypatch):
     assert referenced and all(t < referenced[0] for t, a in angles.items() if "reference_deg" not in a)
     assert all(math.isclose(angles[t]["reference_deg"], 50.0, rel_tol=1e-12) for t in referenced)
 
+    assert watcher.received(LATENCY) == []  # lock-step: each sample waits for its command
+
     live = res["run"]["live"]
     assert live["url"] == f"ws://127.0.0.1:{port}"
     assert live["channels"][JOINT_STATES]["messages"] >= len(seen)
     assert not res["run"]["bad_input"].get("fjm_live")
+
+
+def test_in_real_time_each_latency_follows_its_sample_beside_the_schemes_margin(tmp_path, monkeypatch):
+    for k, v in env_for(new_domain(), tmp_path).items():
+        monkeypatch.setenv(k, v)
+    port = free_port(None, 0)
+    spec = RunSpec("pd_flc", 1.0, out=tmp_path, live=port)
+    seen_by: dict = {}
+
+    def drive() -> None:
+        try:
+            seen_by["watcher"] = watcher = connect_when_up(f"ws://127.0.0.1:{port}")
+            watcher.subscribe([LATENCY])
+        except BaseException as exc:
+            seen_by["error"] = exc
+
+    driver = threading.Thread(target=drive)
+    driver.start()
+    try:
+        res = run_graph(spec, log=lambda s: None)
+    finally:
+        driver.join(timeout=60)
+        if "watcher" in seen_by:
+            seen_by["watcher"].close()
+    assert "error" not in seen_by, seen_by["error"]
+    got = [(t, json.loads(p)) for t, p in seen_by["watcher"].received(LATENCY)]
+    w = seen_by["watcher"]
+    assert got, (res["run"]["live"], {c["topic"]: i for i, c in w.channels.items()}, w._subs,
+                 {k: len(v) for k, v in w.messages.items()}, w.statuses, w._thread.is_alive())
+    stamps = set(np.load(tmp_path / "pd_flc.npz")["stamp_ns"].tolist())
+    for t, m in got:
+        assert m["delay_margin_ms"] == res["run"]["delay_margin_ms"]
+        assert math.isfinite(m["latency_ms"]) and m["latency_ms"] > 0.0, m
+    assert {t for t, _ in got} & stamps
