@@ -59,8 +59,9 @@ from fjm_control.ros.qos import LIVE_QOS, SCHEDULE_READER_QOS
 from fjm_control.ros.spin import run_node
 
 RESET = "/fjm/reset"
-TIMED = (JOINT_STATES, VOLTAGE_CMD)
-"""The topics read on the timing node in a real-time run (:meth:`LiveNode._time_commands`)."""
+POLL_S = 0.005
+"""s between two takes of every reader (:meth:`LiveNode._start_reading`): a reader keeps 0.1 s of
+messages (:data:`~fjm_control.ros.qos.LIVE_QOS`), so the period loses none."""
 CALL_TIMEOUT_S = 5.0
 """s the view waits for a node's parameter or reset service to answer a client's request."""
 _KINDS = {ParameterType.PARAMETER_BOOL: ("bool", "bool_value"),
@@ -73,16 +74,20 @@ _TRIGGER_RESPONSE = {"type": "object", "properties": {"success": {"type": "boole
                                                       "message": {"type": "string"}}}
 
 
+def _unused(message: Any) -> None:
+    """The callback of a reader no executor spins (its messages are taken by a thread)."""
+
+
 def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str]:
     """Every parameter the node declares."""
     return declared_names(LiveConfig) | {"host", "nodes", "stats_file"}
 
 
-def _call(client: Any, request: Any, timeout: float = CALL_TIMEOUT_S) -> Any:
+def _call(client: Any, request: Any, timeout: float = CALL_TIMEOUT_S, appear: float = CALL_TIMEOUT_S) -> Any:
     """``client``'s answer to ``request``, waited for from a thread the executor does not run
-    (the server's): the service may take ``timeout`` s to appear and as long to answer;
+    (the server's): the service may take ``appear`` s to appear and ``timeout`` s to answer;
     TimeoutError when it does not."""
-    if not client.wait_for_service(timeout_sec=timeout):
+    if not (client.service_is_ready() or (appear > 0.0 and client.wait_for_service(timeout_sec=appear))):
         raise TimeoutError(f"{client.srv_name} is not on the graph")
     done = threading.Event()
     future = client.call_async(request)
@@ -105,10 +110,11 @@ class _Remote:
         self.kinds: dict[str, str] | None = None
         """Writable parameter -> kind, once read."""
 
-    def writable(self) -> dict[str, str]:
-        """The node's writable parameters of a served type, and their kinds (read once)."""
+    def writable(self, appear: float = CALL_TIMEOUT_S) -> dict[str, str]:
+        """The node's writable parameters of a served type, and their kinds (read once; its
+        services may take ``appear`` s to appear)."""
         if self.kinds is None:
-            names = list(_call(self.list, ListParameters.Request()).result.names)
+            names = list(_call(self.list, ListParameters.Request(), appear=appear).result.names)
             described = _call(self.describe, DescribeParameters.Request(names=names)).descriptors
             self.kinds = {d.name: _KINDS[d.type][0] for d in described
                           if d.type in _KINDS and not d.read_only and d.name not in NOT_SERVED}
@@ -191,18 +197,9 @@ class LiveNode(Node, FjmNode):
         except Exception as exc:
             raise ValueError(f"fjm_live: cannot serve on {host}:{c.port}: {exc}") from None
         self.port = self.server.port
-        self._timing = None
+        self._reading = None
         self.latency = LatencyPairs(c.delay_margin_ms)
-        if self.timed:
-            self._time_commands()
-        for topic, msgtype in FORWARDED.items():
-            if topic in TIMED and self.timed:
-                continue
-            if msgtype == SCHEDULE_TYPE:
-                self.create_subscription(Float64MultiArray, topic, self.on_schedule, SCHEDULE_READER_QOS,
-                                         raw=True)
-            else:
-                self.create_subscription(JointState, topic, self._reader(topic), LIVE_QOS, raw=True)
+        self._start_reading()
         self.create_subscription(ParameterEvent, "/parameter_events", self.on_parameter_event, 100)
         where = "this machine only" if is_loopback(host) else "every host that reaches this address"
         self.get_logger().info(f"fjm_live: serving ws://{host}:{self.port} to {where}; Foxglove: Open connection, "
@@ -218,18 +215,20 @@ class LiveNode(Node, FjmNode):
             response=schema("std_srvs/srv/Trigger_Response", _TRIGGER_RESPONSE)), handler=self.on_reset)
 
     def _reader(self, topic: str) -> Callable[..., None]:
-        """The callback of ``topic``'s reader: samples and the shaped reference are read as the
-        controllers read them (a refused one is counted, not sent), commands go as they come. On
-        the timing node (``info``: the middleware's message info) the samples' and the applied
-        commands' publication times give each command's latency, which no delay of this node
-        changes."""
+        """The handler of ``topic``'s messages with their message info: samples and the shaped
+        reference are read as the controllers read them (a refused one is counted, not sent),
+        commands go as they come; in a real-time run the samples' and the applied commands'
+        publication times (the source timestamps) give each command's latency, which no delay of
+        this node changes."""
         log = self._log
         pairs = self.latency
         samples = topic == JOINT_STATES
         shaped = topic == REFERENCE_SHAPED
         applied = topic == VOLTAGE_CMD
 
-        def cb(data: bytes, info: dict | None = None) -> None:
+        timed = self.timed
+
+        def cb(data: bytes, info: dict) -> None:
             stamp = cdr_header_stamp_ns(data)
             if stamp is None:
                 self.bad("message layout", topic)
@@ -245,52 +244,56 @@ class LiveNode(Node, FjmNode):
             if samples:
                 ref = self.schedule(stamp * 1e-9) if self.schedule is not None else None
                 log(ANGLES, angles(value[0], value[1], ref), stamp)
-                if info is not None:
+                if timed:
                     pairs.sample(stamp, info["source_timestamp"])
             elif shaped:
                 log(SHAPED, {"shaped_reference_deg": math.degrees(value)}, stamp)
-            elif applied and info is not None:
+            elif applied and timed:
                 m = pairs.answer(stamp, info["source_timestamp"])
                 if m is not None:
                     log(LATENCY, m, stamp)
         return cb
 
-    def _time_commands(self) -> None:
-        """Read the samples and the applied commands on a node of their own, spun by a
-        SingleThreadedExecutor in a thread: its callbacks get each message's publication time (the
-        EventsExecutor's give no message info)."""
-        from rclpy.executors import SingleThreadedExecutor
+    def _start_reading(self) -> None:
+        """Read every graph topic on a node of its own that no executor spins: a thread takes what
+        each reader holds every :data:`POLL_S` s, each message with the middleware's message
+        info (an EventsExecutor's callbacks get none), in a few takes per wake-up."""
+        self._reading = Node("fjm_live_reader", namespace=self.get_namespace(), context=self.context,
+                             start_parameter_services=False, enable_rosout=False)
+        readers = []
+        for topic, msgtype in FORWARDED.items():
+            if msgtype == SCHEDULE_TYPE:
+                sub = self._reading.create_subscription(Float64MultiArray, topic, _unused, SCHEDULE_READER_QOS,
+                                                        raw=True)
+                readers.append((sub, self.on_schedule))
+            else:
+                sub = self._reading.create_subscription(JointState, topic, _unused, LIVE_QOS, raw=True)
+                readers.append((sub, self._reader(topic)))
+        self._reading_stop = threading.Event()
 
-        self._timing = Node("fjm_live_timing", namespace=self.get_namespace(), context=self.context,
-                            start_parameter_services=False, enable_rosout=False)
-        for topic in TIMED:
-            reader = self._reader(topic)
-            self._timing.create_subscription(JointState, topic, lambda data, info, r=reader: r(data, info),
-                                             LIVE_QOS, raw=True)
-        self._timing_executor = SingleThreadedExecutor(context=self.context)
-        self._timing_executor.add_node(self._timing)
-        self._timing_stop = threading.Event()
+        def poll() -> None:
+            while not self._reading_stop.wait(POLL_S):
+                for sub, handle in readers:
+                    while not self._reading_stop.is_set():
+                        with sub.handle:
+                            got = sub.handle.take_message(sub.msg_type, True)
+                        if got is None:
+                            break
+                        try:
+                            handle(*got)
+                        except Exception as exc:
+                            self.bad(f"unreadable ({type(exc).__name__})", f"{sub.topic_name}: {exc}")
 
-        def spin() -> None:
-            while not self._timing_stop.is_set():
-                try:
-                    self._timing_executor.spin_once(timeout_sec=0.1)
-                except Exception:
-                    if self._timing_stop.is_set() or not self.context.ok():
-                        return
-                    raise
+        self._reading_thread = threading.Thread(target=poll, name="fjm_live_reader", daemon=True)
+        self._reading_thread.start()
 
-        self._timing_thread = threading.Thread(target=spin, name="fjm_live_timing", daemon=True)
-        self._timing_thread.start()
-
-    def _stop_timing(self) -> None:
-        if self._timing is None:
+    def _stop_reading(self) -> None:
+        if self._reading is None:
             return
-        self._timing_stop.set()
-        self._timing_thread.join(timeout=2.0)
-        self._timing_executor.shutdown(timeout_sec=1.0)
-        self._timing.destroy_node()
-        self._timing = None
+        self._reading_stop.set()
+        self._reading_thread.join(timeout=2.0)
+        self._reading.destroy_node()
+        self._reading = None
 
     def _log(self, topic: str, message: Any, log_time: int) -> None:
         """Send ``message`` on ``topic``'s channel at ``log_time`` (ns) and count it."""
@@ -302,7 +305,7 @@ class LiveNode(Node, FjmNode):
             seen[0] += 1
             seen[2] = log_time
 
-    def on_schedule(self, data: bytes) -> None:
+    def on_schedule(self, data: bytes, info: dict) -> None:
         try:
             self.schedule = read_schedule(deserialize_message(data, Float64MultiArray))
         except (BadMessage, ValueError) as exc:
@@ -312,7 +315,7 @@ class LiveNode(Node, FjmNode):
 
     def get_parameters(self, names: list[str]) -> list:
         """The served parameters named (all when ``names`` is empty) with their current values;
-        a node that does not answer is left out."""
+        a node not on the graph, or that does not answer, is left out (not waited for)."""
         wanted: dict[str, list[str]] = {}
         for full in names:
             try:
@@ -325,7 +328,7 @@ class LiveNode(Node, FjmNode):
             if names and target not in wanted:
                 continue
             try:
-                kinds = remote.writable()
+                kinds = remote.writable(appear=0.0)
                 asked = [n for n in (wanted[target] if names else kinds) if n in kinds]
                 values = remote.values(asked)
             except TimeoutError:
@@ -382,12 +385,12 @@ class LiveNode(Node, FjmNode):
                 "bad_input": dict(self.bad.counts)}
 
     def destroy_node(self) -> None:
-        self._stop_timing()
+        self._stop_reading()
         self.server.stop()
         super().destroy_node()
 
     def on_exit(self) -> None:
-        self._stop_timing()
+        self._stop_reading()
         self.server.stop()
         stats = self.statistics()
         if self.stats_file:
