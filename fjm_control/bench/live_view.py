@@ -1,7 +1,7 @@
 """``fjm bench`` part (m): the loop with the live view on, beside the same run without it.
 
 The bench's scheme in separate processes with a recorder, run after run in turn: without the live
-view, and with ``fjm_live`` served to one client (this process, a thread) that subscribes to
+view, and with ``fjm_live`` served to one client (a process of its own) that subscribes to
 every channel and reads every frame, as the Foxglove app does. The client speaks the Foxglove
 WebSocket protocol over the standard library alone (RFC 6455 framing; subprotocol
 ``foxglove.sdk.v1``): a JSON ``subscribe`` for each advertised channel, then counting the binary
@@ -15,7 +15,10 @@ import json
 import os
 import socket
 import statistics
+import signal
 import struct
+import subprocess
+import sys
 import threading
 import time
 from typing import Callable
@@ -31,57 +34,77 @@ SUBPROTOCOL = "foxglove.sdk.v1"
 
 class Watcher:
     """A client of ``ws://127.0.0.1:<port>`` that subscribes to every channel and counts the
-    messages of each (topic -> count) until :meth:`stop`."""
+    messages of each until :meth:`stop` (:func:`watch` runs it in a process of its own)."""
 
     def __init__(self, port: int) -> None:
         self.port = port
         self.counts: dict[str, int] = {}
         self.first_at: float | None = None
         self.last_at: float | None = None
+        self.error: str | None = None
+        self._buf = bytearray()
+        self._fragments: list[bytes] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
-    def _connect(self) -> socket.socket:
+    def _connect(self) -> socket.socket | None:
         while not self._stop.is_set():
             try:
                 s = socket.create_connection(("127.0.0.1", self.port), timeout=1.0)
             except OSError:
                 time.sleep(0.05)
                 continue
+            s.settimeout(10.0)
             key = base64.b64encode(os.urandom(16)).decode()
             s.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{self.port}\r\nUpgrade: websocket\r\n"
                        f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
                        f"Sec-WebSocket-Protocol: {SUBPROTOCOL}\r\n\r\n").encode())
-            head = b""
-            while b"\r\n\r\n" not in head:
+            while b"\r\n\r\n" not in self._buf:
                 chunk = s.recv(4096)
                 if not chunk:
-                    raise ConnectionError("the server closed the handshake")
-                head += chunk
+                    raise ConnectionError("the server closed the connection during the handshake")
+                self._buf += chunk
+            end = self._buf.index(b"\r\n\r\n") + 4
+            head = bytes(self._buf[:end])
+            del self._buf[:end]
             if not head.startswith(b"HTTP/1.1 101"):
                 raise ConnectionError(f"handshake refused: {head.splitlines()[0]!r}")
-            self._rest = head[head.index(b"\r\n\r\n") + 4:]
             return s
-        raise ConnectionError("stopped before the server listened")
+        return None
 
-    def _read(self, s: socket.socket, n: int) -> bytes:
-        while len(self._rest) < n:
-            chunk = s.recv(65536)
-            if not chunk:
-                raise ConnectionError("closed")
-            self._rest += chunk
-        out, self._rest = self._rest[:n], self._rest[n:]
-        return out
-
-    def _frame(self, s: socket.socket) -> tuple[int, bytes]:
-        b0, b1 = self._read(s, 2)
-        n = b1 & 0x7F
-        if n == 126:
-            (n,) = struct.unpack(">H", self._read(s, 2))
-        elif n == 127:
-            (n,) = struct.unpack(">Q", self._read(s, 8))
-        return b0 & 0x0F, self._read(s, n)
+    def _frame(self) -> tuple[int, bytes] | None:
+        """The next whole message in the buffer (fragments joined), or None until more comes."""
+        while True:
+            buf = self._buf
+            if len(buf) < 2:
+                return None
+            fin, opcode, masked, n = buf[0] & 0x80, buf[0] & 0x0F, buf[1] & 0x80, buf[1] & 0x7F
+            at = 2
+            if n == 126:
+                if len(buf) < 4:
+                    return None
+                (n,) = struct.unpack_from(">H", buf, 2)
+                at = 4
+            elif n == 127:
+                if len(buf) < 10:
+                    return None
+                (n,) = struct.unpack_from(">Q", buf, 2)
+                at = 10
+            if masked:
+                raise ConnectionError("a server frame is masked (RFC 6455 5.1)")
+            if len(buf) < at + n:
+                return None
+            payload = bytes(buf[at:at + n])
+            del buf[:at + n]
+            if opcode >= 8:
+                return opcode, payload
+            if opcode != 0:
+                self._opcode = opcode
+            self._fragments.append(payload)
+            if fin:
+                data, self._fragments = b"".join(self._fragments), []
+                return self._opcode, data
 
     @staticmethod
     def _send(s: socket.socket, opcode: int, payload: bytes) -> None:
@@ -95,53 +118,76 @@ class Watcher:
     def _run(self) -> None:
         try:
             s = self._connect()
-        except (ConnectionError, OSError):
-            return
+            if s is not None:
+                with s:
+                    self._serve(s)
+        except (OSError, ConnectionError, ValueError) as exc:
+            self.error = f"{type(exc).__name__}: {exc}"
+
+    def _serve(self, s: socket.socket) -> None:
         topics: dict[int, str] = {}
         next_id = 1
         s.settimeout(0.2)
-        with s:
-            while not self._stop.is_set():
+        while not self._stop.is_set():
+            got = self._frame()
+            if got is None:
                 try:
-                    opcode, data = self._frame(s)
+                    chunk = s.recv(65536)
                 except socket.timeout:
                     continue
-                except (ConnectionError, OSError):
+                if not chunk:
                     return
-                if opcode == 1:
-                    msg = json.loads(data)
-                    if msg.get("op") == "advertise":
-                        subs = []
-                        for c in msg["channels"]:
-                            topics[next_id] = c["topic"]
-                            subs.append({"id": next_id, "channelId": c["id"]})
-                            next_id += 1
-                        self._send(s, 1, json.dumps({"op": "subscribe", "subscriptions": subs}).encode())
-                elif opcode == 2 and data[:1] == b"\x01":
-                    (sub,) = struct.unpack_from("<I", data, 1)
-                    topic = topics.get(sub, "?")
-                    self.counts[topic] = self.counts.get(topic, 0) + 1
-                    now = time.monotonic()
-                    self.first_at = self.first_at if self.first_at is not None else now
-                    self.last_at = now
-                elif opcode == 9:
-                    self._send(s, 10, data)
-                elif opcode == 8:
-                    return
+                self._buf += chunk
+                continue
+            opcode, data = got
+            if opcode == 1:
+                msg = json.loads(data)
+                if msg.get("op") == "advertise":
+                    subs = []
+                    for c in msg["channels"]:
+                        topics[next_id] = c["topic"]
+                        subs.append({"id": next_id, "channelId": c["id"]})
+                        next_id += 1
+                    self._send(s, 1, json.dumps({"op": "subscribe", "subscriptions": subs}).encode())
+            elif opcode == 2 and data[:1] == b"\x01":
+                (sub,) = struct.unpack_from("<I", data, 1)
+                topic = topics.get(sub, "?")
+                self.counts[topic] = self.counts.get(topic, 0) + 1
+                now = time.monotonic()
+                self.first_at = self.first_at if self.first_at is not None else now
+                self.last_at = now
+            elif opcode == 9:
+                self._send(s, 10, data)
+            elif opcode == 8:
+                return
 
     def stop(self) -> dict:
-        """Stop reading; what was received: messages per channel and the span (s) they came over."""
+        """Stop reading; what was received: messages per channel, the span (s) they came over, and
+        the error that ended the client early, if one did."""
         self._stop.set()
         self._thread.join(timeout=5.0)
         span = (self.last_at - self.first_at) if self.first_at is not None else 0.0
-        return {"messages": dict(sorted(self.counts.items())), "span_s": span}
+        return {"messages": dict(sorted(self.counts.items())), "span_s": span, "error": self.error}
+
+
+def watch(port: int) -> int:
+    """``python -m fjm_control.bench.live_view PORT``: a :class:`Watcher` in a process of its own
+    (so that its reading takes nothing from the process that runs the graph) until SIGTERM or
+    SIGINT, then what it received as JSON on stdout."""
+    stopped = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stopped.set())
+    watcher = Watcher(port)
+    stopped.wait()
+    print(json.dumps(watcher.stop()), flush=True)
+    return 0
 
 
 def bench_live_view(n: int, duration: float, live: Callable[..., dict], step: Callable[[], object] = lambda: None
                     ) -> dict:
     """Part (m): ``n`` rounds of :data:`CASES` (case by case within a round); ``live(duration,
     bag=True, **fields)`` is one run's loop figures (:func:`fjm_control.bench.main.graph_figures`);
-    with the view, a :class:`Watcher` reads it for the whole run. ``step()`` after each run."""
+    with the view, a :class:`Watcher` in its own process reads it for the whole run. ``step()`` after each run."""
     from fjm_control.deploy.live import free_port
 
     runs: dict[str, list[dict]] = {name: [] for name in CASES}
@@ -149,12 +195,15 @@ def bench_live_view(n: int, duration: float, live: Callable[..., dict], step: Ca
         for name, fields in CASES.items():
             if fields.get("live"):
                 port = free_port(None, 0)
-                watcher = Watcher(port)
+                client = subprocess.Popen([sys.executable, "-m", "fjm_control.bench.live_view", str(port)],
+                                          stdout=subprocess.PIPE, text=True)
                 try:
                     figures = live(duration, bag=True, live=port)
                 finally:
-                    seen = watcher.stop()
-                figures["client"] = seen
+                    client.terminate()
+                    out, _ = client.communicate(timeout=30)
+                figures["client"] = json.loads(out) if out.strip() else {"messages": {}, "span_s": 0.0,
+                                                                        "error": f"exit {client.returncode}"}
             else:
                 figures = live(duration, bag=True)
             runs[name].append(figures)
@@ -197,3 +246,7 @@ def live_view_table(res: dict) -> list[str]:
             lines.append(f"  fjm_live's own CPU: {median_range(cpu, '.0f')} % of one core (in the total above)")
     lines.append("  (late, stale: the plant's counts over the whole run; CPU: every node's, 100 = one core)")
     return lines
+
+
+if __name__ == "__main__":
+    raise SystemExit(watch(int(sys.argv[1])))

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import ipaddress
 import math
+import re
 from typing import Any
 
 from fjm_control.core.params import check, spec
@@ -70,8 +71,8 @@ class LiveConfig:
                                   doc="the scheme's delay margin, sent beside each latency (fjm run sets "
                                       "it); 0 = not known")
     niceness: int = spec(10, 0, 19, read_only=True,
-                         doc="the process runs this much nicer than it was started (os.nice): the view "
-                             "yields the CPU to the loop's nodes and drops what it cannot keep up with")
+                         doc="every thread of the process runs this much nicer than it was started: the "
+                             "view yields the CPU to the loop's nodes and drops what it cannot keep up with")
     backlog: int = spec(1024, 16, 100000, read_only=True,
                         doc="messages queued per client; a client that reads slower loses the oldest")
 
@@ -86,6 +87,19 @@ def check_host(host: str) -> str:
     except ValueError:
         raise ValueError(f"fjm_live.host = {host!r} is not an IP address (e.g. {LOOPBACK}, the default, "
                          f"or 0.0.0.0 for every interface)") from None
+
+
+NODE_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def check_node_names(names: list[str]) -> list[str]:
+    """``names`` of the nodes to serve, each a plain ROS node name (no namespace); ValueError
+    naming the first that is not."""
+    for name in names:
+        if not isinstance(name, str) or not NODE_NAME.fullmatch(name):
+            raise ValueError(f"fjm_live.nodes: {name!r} is not a node name (letters, digits and _, "
+                             f"not starting with a digit; the nodes are looked up in fjm_live's namespace)")
+    return names
 
 
 def is_loopback(host: str) -> bool:

@@ -17,6 +17,8 @@ def free_port(host: str | None, port: int) -> int:
     system gave); ValueError naming the address when it is taken or not this machine's."""
     where = host if host is not None else LOOPBACK
     with socket.socket(socket.AF_INET6 if ":" in where else socket.AF_INET, socket.SOCK_STREAM) as s:
+        # As the server binds: a port left in TIME_WAIT by the last run's connections is free.
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((where, port))
         except OSError as exc:

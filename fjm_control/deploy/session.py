@@ -348,7 +348,7 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
             warm["cpu"] = {n: cpu_seconds(p.pid) for n, p in procs.items()}
 
     def done(rec: Recording) -> bool:
-        if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed", "recorder")):
+        if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed", "recorder", "fjm_live")):
             return True
         recorder = procs.get("recorder")
         if recorder is not None and rec.first_ns is None and recorder.poll() is not None:
@@ -399,6 +399,10 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     record_at(reader_priority, done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
     wall = time.monotonic() - t0
     recorder_code = codes.pop("recorder", None)
+    live_code = codes.pop("fjm_live", None)
+    if live_code not in (None, 0):
+        log(f"fjm run: warning: the live view exited with {live_code} (the run went on without it); its log "
+            f"{logdir / 'fjm_live.log'}")
     crashed = crashed_nodes(codes, shm_before, log)
     if crashed:
         tails = {n: (logdir / f"{n}.log").read_text()[-2000:] for n in crashed}
@@ -453,7 +457,7 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
         result["run"]["plant"] = reader_health(stamps, data[:, 4], rec.arrived, rec.answers, start, end,
                                                1.0 / rate)
     if spec.live is not None:
-        result["run"]["live"] = live_summary(logdir / "live_stats.json", live_url(spec))
+        result["run"]["live"] = live_summary(logdir / "live_stats.json", live_url(spec)) | {"exit": live_code}
     mixer_stats = logdir / "mixer_stats.json"
     if mixer_stats.exists():
         result["run"]["mixer"] = json.loads(mixer_stats.read_text())

@@ -6,8 +6,9 @@
   :mod:`fjm_control.core.live` (angles in degrees with the tip angle and the reference in force,
   the shaped reference, the command latency beside the delay margin in a real-time run), one per
   sample. Log times are the samples' stamps (the schedule's: this node's clock).
-* **Outside the loop.** Its readers are best-effort (:data:`~fjm_control.ros.qos.LIVE_QOS`): no
-  writer waits for this node's acknowledgements, and a sample it is too slow for is dropped here.
+* **Outside the loop.** Its readers of samples and commands are best-effort
+  (:data:`~fjm_control.ros.qos.LIVE_QOS`; the schedule's is every node's): no writer waits for
+  this node's acknowledgements, and a sample it is too slow for is dropped here.
   Each client has its own queue of ``backlog`` messages; one that reads slower, or not at all,
   loses the oldest, and no callback of this node ever waits for a client.
 * **Parameters.** The writable parameters of the ``nodes`` it serves appear as
@@ -35,7 +36,7 @@ try:
 except ImportError:
     foxglove = None
     ServerListener = object
-from rcl_interfaces.msg import Parameter as RosParameter, ParameterDescriptor, ParameterEvent, ParameterType, ParameterValue
+from rcl_interfaces.msg import Parameter as RosParameter, ParameterDescriptor, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -46,7 +47,7 @@ from std_srvs.srv import Trigger
 from fjm_control.core.cdr import cdr_header_stamp_ns, decode_joint_state
 from fjm_control.core.live import (
     ANGLES, DERIVED, FORWARDED, LATENCY, LOOPBACK, NOT_SERVED, SERVED_NODES, SHAPED, LiveConfig, angles,
-    check_host, coerce, is_loopback, LatencyPairs, parameter_name, split_parameter_name,
+    check_host, check_node_names, coerce, is_loopback, LatencyPairs, parameter_name, split_parameter_name,
 )
 from fjm_control.core.messages import BadMessage, read_joint_state, read_reference, read_schedule
 from fjm_control.core.params import declared_names
@@ -61,9 +62,13 @@ from fjm_control.ros.spin import run_node
 RESET = "/fjm/reset"
 POLL_S = 0.005
 """s between two takes of every reader (:meth:`LiveNode._start_reading`): a reader keeps 0.1 s of
-messages (:data:`~fjm_control.ros.qos.LIVE_QOS`), so the period loses none."""
-CALL_TIMEOUT_S = 5.0
-"""s the view waits for a node's parameter or reset service to answer a client's request."""
+messages (:data:`~fjm_control.ros.qos.LIVE_QOS`), so the thread may fall that far behind and lose
+none."""
+CALL_TIMEOUT_S = 1.0
+"""s the view waits for a node's parameter or reset service to answer a client's request (the
+server's callbacks must not block for long: the client's other requests wait meanwhile)."""
+RESET_APPEAR_S = 5.0
+"""s a reset waits for the plant's or driver's ``/fjm/reset`` to appear (one starting up)."""
 _KINDS = {ParameterType.PARAMETER_BOOL: ("bool", "bool_value"),
           ParameterType.PARAMETER_INTEGER: ("integer", "integer_value"),
           ParameterType.PARAMETER_DOUBLE: ("double", "double_value"),
@@ -83,7 +88,7 @@ def parameter_names(overrides: dict[str, object] | None = None) -> frozenset[str
     return declared_names(LiveConfig) | {"host", "nodes", "stats_file"}
 
 
-def _call(client: Any, request: Any, timeout: float = CALL_TIMEOUT_S, appear: float = CALL_TIMEOUT_S) -> Any:
+def _call(client: Any, request: Any, timeout: float = CALL_TIMEOUT_S, appear: float = 0.0) -> Any:
     """``client``'s answer to ``request``, waited for from a thread the executor does not run
     (the server's): the service may take ``appear`` s to appear and ``timeout`` s to answer;
     TimeoutError when it does not."""
@@ -110,11 +115,11 @@ class _Remote:
         self.kinds: dict[str, str] | None = None
         """Writable parameter -> kind, once read."""
 
-    def writable(self, appear: float = CALL_TIMEOUT_S) -> dict[str, str]:
-        """The node's writable parameters of a served type, and their kinds (read once; its
-        services may take ``appear`` s to appear)."""
+    def writable(self) -> dict[str, str]:
+        """The node's writable parameters of a served type, and their kinds (read once, when the
+        node is on the graph)."""
         if self.kinds is None:
-            names = list(_call(self.list, ListParameters.Request(), appear=appear).result.names)
+            names = list(_call(self.list, ListParameters.Request()).result.names)
             described = _call(self.describe, DescribeParameters.Request(names=names)).descriptors
             self.kinds = {d.name: _KINDS[d.type][0] for d in described
                           if d.type in _KINDS and not d.read_only and d.name not in NOT_SERVED}
@@ -137,7 +142,8 @@ class _Remote:
 
 
 class _Listener(ServerListener):
-    """The server's calls for parameters, answered through the served nodes' services."""
+    """The server's calls for parameters, answered through the served nodes' services (each call
+    at most :data:`CALL_TIMEOUT_S` per service; a node not on the graph is not waited for)."""
 
     def __init__(self, view: "LiveNode") -> None:
         self.view = view
@@ -162,8 +168,9 @@ class LiveNode(Node, FjmNode):
             description="address the server binds: 127.0.0.1 reaches this machine only; any other "
                         "address lets whoever reaches it watch and retune the run (docs/deployment.md)",
             read_only=True)).value))
-        served = list(self.declare_parameter("nodes", list(SERVED_NODES), ParameterDescriptor(
-            description="the nodes whose writable parameters the app may read and set", read_only=True)).value)
+        served = check_node_names(list(self.declare_parameter("nodes", list(SERVED_NODES), ParameterDescriptor(
+            description="the nodes whose writable parameters the app may read and set (names in this "
+                        "node's namespace)", read_only=True)).value))
         self.stats_file = str(self.declare_parameter("stats_file", "", ParameterDescriptor(
             description="write each channel's message count and first and last log time there as JSON "
                         "on exit (fjm run sets it)", read_only=True)).value)
@@ -200,7 +207,6 @@ class LiveNode(Node, FjmNode):
         self._reading = None
         self.latency = LatencyPairs(c.delay_margin_ms)
         self._start_reading()
-        self.create_subscription(ParameterEvent, "/parameter_events", self.on_parameter_event, 100)
         where = "this machine only" if is_loopback(host) else "every host that reaches this address"
         self.get_logger().info(f"fjm_live: serving ws://{host}:{self.port} to {where}; Foxglove: Open connection, "
                                f"Foxglove WebSocket; layout config/fjm_live_layout.json")
@@ -275,11 +281,11 @@ class LiveNode(Node, FjmNode):
             while not self._reading_stop.wait(POLL_S):
                 for sub, handle in readers:
                     while not self._reading_stop.is_set():
-                        with sub.handle:
-                            got = sub.handle.take_message(sub.msg_type, True)
-                        if got is None:
-                            break
                         try:
+                            with sub.handle:
+                                got = sub.handle.take_message(sub.msg_type, True)
+                            if got is None:
+                                break
                             handle(*got)
                         except Exception as exc:
                             self.bad(f"unreadable ({type(exc).__name__})", f"{sub.topic_name}: {exc}")
@@ -328,7 +334,7 @@ class LiveNode(Node, FjmNode):
             if names and target not in wanted:
                 continue
             try:
-                kinds = remote.writable(appear=0.0)
+                kinds = remote.writable()
                 asked = [n for n in (wanted[target] if names else kinds) if n in kinds]
                 values = remote.values(asked)
             except TimeoutError:
@@ -355,25 +361,16 @@ class LiveNode(Node, FjmNode):
                     reason = remote.set_one(name, coerce(full, value, kinds[name]), kinds[name])
                     if reason is not None:
                         raise ValueError(f"{full} = {value!r} refused by {target}: {reason}")
+                    self.server.remove_status([f"refused {full}"])
                 except (ValueError, TimeoutError) as exc:
                     self.get_logger().warning(f"fjm_live: {exc}")
                     self.server.publish_status(str(exc), StatusLevel.Warning, id=f"refused {full}")
             return self.get_parameters([full for full, _ in changes])
 
-    def on_parameter_event(self, event: ParameterEvent) -> None:
-        remote = self.remotes.get(event.node)
-        if remote is None or remote.kinds is None:
-            return
-        changed = [foxglove.Parameter(parameter_name(event.node, p.name), value=getattr(p.value, _KINDS[p.value.type][1]),
-                                      type=foxglove.ParameterType.Float64 if remote.kinds[p.name] == "double" else None)
-                   for p in event.changed_parameters if p.name in remote.kinds and p.value.type in _KINDS]
-        if changed:
-            self.server.publish_parameter_values(changed)
-
     def on_reset(self, request: Any) -> bytes:
         """The app's call of ``/fjm/reset``: the plant's or driver's answer, as JSON."""
         try:
-            answer = _call(self.reset_client, Trigger.Request())
+            answer = _call(self.reset_client, Trigger.Request(), appear=RESET_APPEAR_S)
         except TimeoutError as exc:
             raise RuntimeError(f"{exc} (plant_sim or a driver offers it)") from None
         return json.dumps({"success": bool(answer.success), "message": str(answer.message)}).encode()

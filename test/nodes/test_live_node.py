@@ -84,8 +84,6 @@ def test_a_client_watches_and_retunes_a_lockstep_run(tmp_path, monkeypatch):
             seen_by["refused"] = watcher.set_parameters([{"name": "/pd_flc.k1", "value": 1e7}], "bad")
             seen_by["wrong_type"] = watcher.set_parameters([{"name": "/pd_flc.k1", "value": "fast"}], "type")
             seen_by["accepted"] = watcher.set_parameters([{"name": "/pd_flc.k1", "value": K1}], "good")
-            open_gate()
-            watcher.wait(lambda: watcher.received(JOINT_STATES), timeout=120)  # the plant is on the graph
             seen_by["reset"] = json.loads(watcher.call_service("/fjm/reset", b"{}"))
         except BaseException as exc:
             seen_by["error"] = exc
