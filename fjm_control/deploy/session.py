@@ -71,6 +71,8 @@ class Recording:
     """With an external plant: each command's first arrival (ns, ``time.time_ns``: the clock of a
     plant's stamps on this machine) and voltage (V) by the stamp it answers."""
     sources: Callable[[], int] = lambda: 0
+    teardown_hung: bool = False
+    """This process's node hung in its teardown, which was left behind (the results stand)."""
     """The publishers of the joint states this process's reader is matched with."""
 
     def refuse(self, topic: str, why: str) -> None:
@@ -109,11 +111,12 @@ def record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     """Record the joint states (by joint name) and the schedule into ``rec`` until ``stop_when(rec)``
     or ``timeout`` s; a message that cannot be read is counted in ``rec.bad``; ``on_tick(node)``
     once first, then ``on_tick(None)`` every 0.05 s. Then ``stop()`` stops the graph and returns
-    the names of its nodes, and this process's node is destroyed once they have left its graph
-    (:func:`~fjm_control.ros.spin.wait_gone`), not while they tear down
-    (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), within
-    :func:`~fjm_control.ros.spin.bounded_teardown`. :class:`Interrupted` on one of
-    :data:`STOP_SIGNALS`, after clean-up."""
+    the names of its nodes, and this process's node (on a context of its own) is destroyed once
+    they have left its graph (:func:`~fjm_control.ros.spin.wait_gone`), not while they tear down
+    (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), by
+    :func:`~fjm_control.ros.spin.teardown_apart`: a teardown that hangs is left behind and
+    ``rec.teardown_hung`` says so. :class:`Interrupted` on one of :data:`STOP_SIGNALS`, after
+    clean-up."""
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -122,10 +125,11 @@ def record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     from fjm_control.core.messages import BadMessage, read_command, read_joint_sample, read_schedule, read_stamp
     from fjm_control.core.topics import JOINT_STATES, REFERENCE, VOLTAGE_CMD
     from fjm_control.ros.qos import RUN_RECORDER_QOS, SCHEDULE_READER_QOS
-    from fjm_control.ros.spin import bounded_teardown, record_signals, spin_nodes, wait_gone
+    from fjm_control.ros.spin import record_signals, spin_nodes, teardown_apart, wait_gone
 
-    rclpy.init(args=["fjm_run"])
-    node = rclpy.create_node("fjm_run_recorder")
+    context = rclpy.Context()
+    rclpy.init(args=["fjm_run"], context=context)
+    node = rclpy.create_node("fjm_run_recorder", context=context)
 
     def on_js(data: bytes) -> None:
         try:
@@ -169,9 +173,7 @@ def record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
         try:
             wait_gone(node, stop())
         finally:
-            with bounded_teardown():
-                node.destroy_node()
-                rclpy.try_shutdown()
+            rec.teardown_hung = not teardown_apart(node)
             for sig, handler in old.items():
                 signal.signal(sig, handler)
     if interrupted:
@@ -398,6 +400,9 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     reader_priority = EXECUTABLES["recorder"].rt_priority if external and pol.realtime[0] else None
     record_at(reader_priority, done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
     wall = time.monotonic() - t0
+    if rec.teardown_hung:
+        log("fjm run: warning: its own reader hung in the middleware's teardown (docs/known-issues.md); "
+            "left behind, the results stand")
     recorder_code = codes.pop("recorder", None)
     live_code = codes.pop("fjm_live", None)
     if live_code not in (None, 0):
@@ -447,6 +452,7 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     result["run"]["cpu_pct"] = cpu
     result["run"]["memory_mb"] = memory_summary(memory, beside)
     result["run"]["delay_margin_ms"] = margin
+    result["run"]["teardown_hung"] = rec.teardown_hung
     if "driver" in waiting:
         d = waiting["driver"]
         result["run"]["driver"] = {"node": d.get("name"), "parameters": d.get("values"),

@@ -12,6 +12,7 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 from typing import Any, Callable, Collection, Sequence
 
@@ -110,6 +111,28 @@ def bounded_teardown(seconds: int = TEARDOWN_S):
         signal.signal(signal.SIGALRM, old)
 
 
+def teardown_apart(node: Node, seconds: float = TEARDOWN_S) -> bool:
+    """Destroy ``node`` and shut its context down on a daemon thread, waiting at most ``seconds``:
+    True when done, False when the teardown hangs (:data:`TEARDOWN_SPIN`; its stacks go to stderr
+    and the thread is left behind, so the caller's work goes on). For a process whose results
+    come after its node's teardown (``fjm run``'s own reader), on a context of its own."""
+    done = threading.Event()
+    context = node.context
+
+    def work() -> None:
+        try:
+            node.destroy_node()
+            rclpy.try_shutdown(context=context)
+        finally:
+            done.set()
+
+    threading.Thread(target=work, name="fjm-teardown", daemon=True).start()
+    if done.wait(seconds):
+        return True
+    faulthandler.dump_traceback(file=sys.stderr)
+    return False
+
+
 def make_executor(context: Any = None) -> Any:
     """The EventsExecutor where rclpy has it (about 3x less CPU at 1 kHz), else SingleThreaded."""
     kw = {} if context is None else {"context": context}
@@ -149,7 +172,8 @@ def drain(executor: Any, nodes: Sequence[Node], stop: list[int], limit: float = 
     draining[0].get_logger().info("stopping once no input has come for "
                                   f"{max(n.drain_quiet_s for n in draining):g} s (signal again to stop now)")
     end = time.monotonic() + limit
-    while time.monotonic() < end and rclpy.ok() and len(stop) <= signals:
+    context = draining[0].context
+    while time.monotonic() < end and context.ok() and len(stop) <= signals:
         now = time.monotonic()
         if all(now - n.last_input_at > n.drain_quiet_s or n.drained() for n in draining):
             return
@@ -194,13 +218,14 @@ def spin_nodes(nodes: Sequence[Node], stop: list[int], until: Callable[[], bool]
     let the nodes that drain take in what is still arriving (:func:`drain`), call each node's
     ``on_exit``, wait for its readers to acknowledge what it published (:func:`wait_for_acks`),
     and shut the executor down."""
-    executor = make_executor()
+    context = nodes[0].context if nodes else None
+    executor = make_executor(context)
     try:
         for node in nodes:
             executor.add_node(node)
         next_check = 0.0
         lost_at = None
-        while not stop and rclpy.ok() and not any(hooks(n).finished for n in nodes):
+        while not stop and (context is None or context.ok()) and not any(hooks(n).finished for n in nodes):
             executor.spin_once(timeout_sec=min(period, 0.01) if lost else period)
             if lost:
                 lost_at = lost_at if lost_at is not None else time.monotonic()

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import signal
 import sys
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + signum
     if a.json:
         print(json.dumps(result))
-        return 0
+        return _end(result, 0)
     m = result["schemes"][a.scheme]
     r = result["run"]
     print(f"recorded {r['samples']} samples after the step ({r['recorded']} in all) in {r['wall_s']:.1f} s")
@@ -187,7 +188,17 @@ def main(argv: list[str] | None = None) -> int:
             of = f" of {b['joint_states_published']} published" if b["joint_states_published"] is not None else ""
             print(f"bag {b['path']} ({b['storage']}): {b['joint_states_recorded']} joint states{of}; " +
                   ", ".join(f"{t} {n}" for t, n in b["messages"].items()))
-    return 0
+    return _end(result, 0)
+
+
+def _end(result: dict, code: int) -> int:
+    """``code``; once the output is flushed, the process ends at once if its reader's teardown hung
+    (its thread, blocked in the middleware, would hold the interpreter's exit)."""
+    if result["run"].get("teardown_hung"):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 
 if __name__ == "__main__":
