@@ -30,6 +30,9 @@ CASES = {"without": {}, "with": {"live": True}}
 LIVE_S = 20.0
 """s of response after the step in each run."""
 SUBPROTOCOL = "foxglove.sdk.v1"
+CLIENT_NICENESS = 10
+"""The client's process runs this much nicer, as ``fjm_live`` does: an app beside the loop on a
+small machine takes what the loop leaves (docs/live.md)."""
 
 
 class Watcher:
@@ -172,8 +175,9 @@ class Watcher:
 
 def watch(port: int) -> int:
     """``python -m fjm_control.bench.live_view PORT``: a :class:`Watcher` in a process of its own
-    (so that its reading takes nothing from the process that runs the graph) until SIGTERM or
-    SIGINT, then what it received as JSON on stdout."""
+    (so that its reading takes nothing from the process that runs the graph), :data:`CLIENT_NICENESS`
+    nicer, until SIGTERM or SIGINT, then what it received as JSON on stdout."""
+    os.nice(CLIENT_NICENESS)
     stopped = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stopped.set())
