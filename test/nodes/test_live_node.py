@@ -55,6 +55,23 @@ def _bag_joint_states(bag) -> dict[int, tuple[float, ...]]:
     return out
 
 
+def run_beside(spec: RunSpec, drive, seen_by: dict) -> dict:
+    """``fjm run`` of ``spec`` in this thread (it takes the signals), ``drive()`` on another beside
+    it; then the gate and the clients ``drive`` left in ``seen_by`` closed."""
+    driver = threading.Thread(target=drive)
+    driver.start()
+    try:
+        return run_graph(spec, log=lambda s: None)
+    finally:
+        driver.join(timeout=60)
+        if "gate" in seen_by:
+            seen_by["gate"].terminate()
+            seen_by["gate"].wait(timeout=30)
+        for client in ("watcher", "stalled"):
+            if client in seen_by:
+                seen_by[client].close()
+
+
 def test_a_client_watches_and_retunes_a_lockstep_run(tmp_path, monkeypatch):
     for k, v in env_for(new_domain(), tmp_path).items():
         monkeypatch.setenv(k, v)
@@ -95,18 +112,7 @@ def test_a_client_watches_and_retunes_a_lockstep_run(tmp_path, monkeypatch):
             seen_by["gate"] = subprocess.Popen([sys.executable, "-m", "fjm_control.bench.idle_reader"],
                                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
-    driver = threading.Thread(target=drive)
-    driver.start()
-    try:
-        res = run_graph(spec, log=lambda s: None)
-    finally:
-        driver.join(timeout=60)
-        if "gate" in seen_by:
-            seen_by["gate"].terminate()
-            seen_by["gate"].wait(timeout=30)
-        for client in ("watcher", "stalled"):
-            if client in seen_by:
-                seen_by[client].close()
+    res = run_beside(spec, drive, seen_by)
     assert "error" not in seen_by, seen_by["error"]
     watcher = seen_by["watcher"]
     names = seen_by["names"]
@@ -178,19 +184,10 @@ def test_in_real_time_each_latency_follows_its_sample_beside_the_schemes_margin(
         except BaseException as exc:
             seen_by["error"] = exc
 
-    driver = threading.Thread(target=drive)
-    driver.start()
-    try:
-        res = run_graph(spec, log=lambda s: None)
-    finally:
-        driver.join(timeout=60)
-        if "watcher" in seen_by:
-            seen_by["watcher"].close()
+    res = run_beside(spec, drive, seen_by)
     assert "error" not in seen_by, seen_by["error"]
     got = [(t, json.loads(p)) for t, p in seen_by["watcher"].received(LATENCY)]
-    w = seen_by["watcher"]
-    assert got, (res["run"]["live"], {c["topic"]: i for i, c in w.channels.items()}, w._subs,
-                 {k: len(v) for k, v in w.messages.items()}, w.statuses, w._thread.is_alive())
+    assert got, (res["run"]["live"], seen_by["watcher"].statuses)
     stamps = set(np.load(tmp_path / "pd_flc.npz")["stamp_ns"].tolist())
     for t, m in got:
         assert m["delay_margin_ms"] == res["run"]["delay_margin_ms"]
