@@ -47,6 +47,7 @@ class Watcher:
         self.error: str | None = None
         self._buf = bytearray()
         self._fragments: list[bytes] = []
+        self._opcode = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -124,7 +125,7 @@ class Watcher:
             if s is not None:
                 with s:
                     self._serve(s)
-        except (OSError, ConnectionError, ValueError) as exc:
+        except Exception as exc:
             self.error = f"{type(exc).__name__}: {exc}"
 
     def _serve(self, s: socket.socket) -> None:
@@ -205,7 +206,11 @@ def bench_live_view(n: int, duration: float, live: Callable[..., dict], step: Ca
                     figures = live(duration, bag=True, live=port)
                 finally:
                     client.terminate()
-                    out, _ = client.communicate(timeout=30)
+                    try:
+                        out, _ = client.communicate(timeout=30)
+                    except subprocess.TimeoutExpired:
+                        client.kill()
+                        out, _ = client.communicate()
                 figures["client"] = json.loads(out) if out.strip() else {"messages": {}, "span_s": 0.0,
                                                                         "error": f"exit {client.returncode}"}
             else:
@@ -245,6 +250,14 @@ def live_view_table(res: dict) -> list[str]:
                     rates.setdefault(topic, []).append(count / c["span_s"])
         lines.append("  the client received per channel, Hz (median): " + ", ".join(
             f"{t} {statistics.median(v):.0f}" for t, v in sorted(rates.items())))
+        sent: dict[str, list[float]] = {}
+        for r in with_view:
+            for topic, c in r.get("live", {}).get("channels", {}).items():
+                if c.get("rate_hz") is not None:
+                    sent.setdefault(topic, []).append(c["rate_hz"])
+        if sent:
+            lines.append("  fjm_live took in and sent per channel, Hz (median): " + ", ".join(
+                f"{t} {statistics.median(v):.0f}" for t, v in sorted(sent.items())))
         cpu = [r["cpu_pct"].get("fjm_live") for r in with_view if r.get("cpu_pct", {}).get("fjm_live") is not None]
         if cpu:
             lines.append(f"  fjm_live's own CPU: {median_range(cpu, '.0f')} % of one core (in the total above)")

@@ -397,6 +397,7 @@ def graph_figures(result: dict) -> dict:
         "memory_mb": r.get("memory_mb"), "lock_memory": r.get("realtime", {}).get("lock_memory"),
         **({"bag": r["bag"]} if "bag" in r else {}),
         **({"mixer": r["mixer"]} if "mixer" in r else {}),
+        **({"live": r["live"]} if "live" in r else {}),
     }
 
 

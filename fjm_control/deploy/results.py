@@ -96,13 +96,18 @@ def bad_input(refused: dict[str, int], reports: pathlib.Path) -> dict[str, dict[
     return out
 
 
+def log_tail(logdir: pathlib.Path, name: str) -> str:
+    """The last line of process ``name``'s log, for a warning."""
+    try:
+        lines = (logdir / f"{name}.log").read_text().strip().splitlines()
+    except OSError:
+        return f"no {name} log"
+    return f"its log ends: {lines[-1][-300:]}" if lines else "its log is empty"
+
+
 def recorder_tail(logdir: pathlib.Path) -> str:
     """The last line of the recorder's log, for a warning."""
-    try:
-        lines = (logdir / "recorder.log").read_text().strip().splitlines()
-    except OSError:
-        return "no recorder log"
-    return f"its log ends: {lines[-1][-300:]}" if lines else "its log is empty"
+    return log_tail(logdir, "recorder")
 
 
 def recover_bag(bag: pathlib.Path, published: int | None, code: int) -> dict:

@@ -23,8 +23,8 @@ from fjm_control.deploy.plan import (DRIVER_SETTINGS, LOCKSTEP_ACK_WAIT_S, compo
                                      margin_ms, node_args)
 from fjm_control.deploy.processes import command, cpu_seconds, crashed_nodes, memory_of, node_names, stop_all
 from fjm_control.deploy.results import (MIN_SAMPLES, PartialRecord, ShortRun, bad_input, bag_summary, incomplete,
-                                        lockstep_faults, memory_summary, reader_health, recorder_tail, recover_bag,
-                                        response_window, windowed_timing)
+                                        lockstep_faults, log_tail, memory_summary, reader_health, recorder_tail,
+                                        recover_bag, response_window, windowed_timing)
 from fjm_control.deploy.shm import shm_entries
 from fjm_control.deploy.spec import Resolved, RunSpec, resolve
 from fjm_control.offline.evaluation import paper_metrics
@@ -71,8 +71,6 @@ class Recording:
     """With an external plant: each command's first arrival (ns, ``time.time_ns``: the clock of a
     plant's stamps on this machine) and voltage (V) by the stamp it answers."""
     sources: Callable[[], int] = lambda: 0
-    teardown_hung: bool = False
-    """This process's node hung in its teardown, which was left behind (the results stand)."""
     """The publishers of the joint states this process's reader is matched with."""
 
     def refuse(self, topic: str, why: str) -> None:
@@ -107,16 +105,16 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-def record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
+def record(stop_when, timeout: float, rec: Recording, on_tick, stop, leave: list | None = None) -> None:
     """Record the joint states (by joint name) and the schedule into ``rec`` until ``stop_when(rec)``
     or ``timeout`` s; a message that cannot be read is counted in ``rec.bad``; ``on_tick(node)``
     once first, then ``on_tick(None)`` every 0.05 s. Then ``stop()`` stops the graph and returns
     the names of its nodes, and this process's node (on a context of its own) is destroyed once
     they have left its graph (:func:`~fjm_control.ros.spin.wait_gone`), not while they tear down
-    (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), by
-    :func:`~fjm_control.ros.spin.teardown_apart`: a teardown that hangs is left behind and
-    ``rec.teardown_hung`` says so. :class:`Interrupted` on one of :data:`STOP_SIGNALS`, after
-    clean-up."""
+    (:data:`~fjm_control.ros.spin.TEARDOWN_SPIN`), within
+    :func:`~fjm_control.ros.spin.bounded_teardown`; with ``leave`` (a list) it is appended there
+    instead, for a caller that ends its process without a teardown (Fast DDS can hang in one:
+    docs/known-issues.md). :class:`Interrupted` on one of :data:`STOP_SIGNALS`, after clean-up."""
     import rclpy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
@@ -125,7 +123,7 @@ def record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
     from fjm_control.core.messages import BadMessage, read_command, read_joint_sample, read_schedule, read_stamp
     from fjm_control.core.topics import JOINT_STATES, REFERENCE, VOLTAGE_CMD
     from fjm_control.ros.qos import RUN_RECORDER_QOS, SCHEDULE_READER_QOS
-    from fjm_control.ros.spin import record_signals, spin_nodes, teardown_apart, wait_gone
+    from fjm_control.ros.spin import bounded_teardown, record_signals, spin_nodes, wait_gone
 
     context = rclpy.Context()
     rclpy.init(args=["fjm_run"], context=context)
@@ -173,7 +171,12 @@ def record(stop_when, timeout: float, rec: Recording, on_tick, stop) -> None:
         try:
             wait_gone(node, stop())
         finally:
-            rec.teardown_hung = not teardown_apart(node)
+            if leave is not None:
+                leave.append(node)
+            else:
+                with bounded_teardown():
+                    node.destroy_node()
+                    rclpy.try_shutdown(context=context)
             for sig, handler in old.items():
                 signal.signal(sig, handler)
     if interrupted:
@@ -200,12 +203,13 @@ def _step_time_ns(rec: Recording) -> int | None:
 
 
 def run(spec: RunSpec | Resolved, log=print, progress=None,
-        beside: dict[str, tuple[list[str], str]] | None = None) -> dict:
+        beside: dict[str, tuple[list[str], str]] | None = None, leave: list | None = None) -> dict:
     """Resolve and run ``spec`` and return ``{"schemes": {scheme: metrics}, "run": {...}}``; ``log``
     takes the progress lines, ``progress(seconds)`` (if given) the seconds of response recorded so
     far; ``beside`` adds processes that are no node of the scheme, started after it with this
     process's environment and stopped with its controllers: process name -> (argv, its ROS node's
-    name). ValueError (nothing started) for what :func:`~fjm_control.deploy.spec.resolve` refuses."""
+    name); ``leave``: this process's reader is appended there, not torn down (:func:`record`).
+    ValueError (nothing started) for what :func:`~fjm_control.deploy.spec.resolve` refuses."""
     beside = beside if beside is not None else {}
     r = spec if isinstance(spec, Resolved) else resolve(spec)
     spec = r.spec
@@ -352,9 +356,10 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     def done(rec: Recording) -> bool:
         if any(p.poll() is not None for n, p in procs.items() if n not in ("plant_sim", "composed", "recorder", "fjm_live")):
             return True
-        recorder = procs.get("recorder")
-        if recorder is not None and rec.first_ns is None and recorder.poll() is not None:
-            return True
+        for waited in ("recorder", "fjm_live"):
+            p = procs.get(waited)
+            if p is not None and rec.first_ns is None and p.poll() is not None:
+                return True
         if lockstep:
             plant = procs.get("plant_sim", procs.get("composed"))
             if progress is not None:
@@ -398,16 +403,16 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     # With an external plant the loop's health is what this reader sees: at the recorder's
     # priority it keeps up beside the real-time nodes, so that it measures the driver, not itself.
     reader_priority = EXECUTABLES["recorder"].rt_priority if external and pol.realtime[0] else None
-    record_at(reader_priority, done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop)
+    record_at(reader_priority, done, 60.0 + (20.0 if lockstep else 2.0) * duration, rec, spawn, stop, leave)
     wall = time.monotonic() - t0
-    if rec.teardown_hung:
-        log("fjm run: warning: its own reader hung in the middleware's teardown (docs/known-issues.md); "
-            "left behind, the results stand")
     recorder_code = codes.pop("recorder", None)
     live_code = codes.pop("fjm_live", None)
-    if live_code not in (None, 0):
-        log(f"fjm run: warning: the live view exited with {live_code} (the run went on without it); its log "
-            f"{logdir / 'fjm_live.log'}")
+    if live_code is not None and crashed_nodes({"fjm_live": live_code}, shm_before, log):
+        if rec.first_ns is None:
+            raise RuntimeError(f"the live view exited with {live_code} before the first sample (the plant "
+                               f"waits for it); {log_tail(logdir, 'fjm_live')}")
+        log(f"fjm run: warning: the live view exited with {live_code}; the run went on without it "
+            f"({log_tail(logdir, 'fjm_live')})")
     crashed = crashed_nodes(codes, shm_before, log)
     if crashed:
         tails = {n: (logdir / f"{n}.log").read_text()[-2000:] for n in crashed}
@@ -452,7 +457,6 @@ def run(spec: RunSpec | Resolved, log=print, progress=None,
     result["run"]["cpu_pct"] = cpu
     result["run"]["memory_mb"] = memory_summary(memory, beside)
     result["run"]["delay_margin_ms"] = margin
-    result["run"]["teardown_hung"] = rec.teardown_hung
     if "driver" in waiting:
         d = waiting["driver"]
         result["run"]["driver"] = {"node": d.get("name"), "parameters": d.get("values"),

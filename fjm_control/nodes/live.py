@@ -38,6 +38,7 @@ except ImportError:
     ServerListener = object
 from rcl_interfaces.msg import Parameter as RosParameter, ParameterDescriptor, ParameterType, ParameterValue
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -271,35 +272,36 @@ class LiveNode(Node, FjmNode):
             if msgtype == SCHEDULE_TYPE:
                 sub = self._reading.create_subscription(Float64MultiArray, topic, _unused, SCHEDULE_READER_QOS,
                                                         raw=True)
-                readers.append((sub, self.on_schedule))
+                readers.append((sub, topic, self.on_schedule))
             else:
                 sub = self._reading.create_subscription(JointState, topic, _unused, LIVE_QOS, raw=True)
-                readers.append((sub, self._reader(topic)))
+                readers.append((sub, topic, self._reader(topic)))
         self._reading_stop = threading.Event()
 
         def poll() -> None:
             while not self._reading_stop.wait(POLL_S):
-                for sub, handle in readers:
+                for sub, topic, handle in readers:
                     while not self._reading_stop.is_set():
                         try:
                             with sub.handle:
                                 got = sub.handle.take_message(sub.msg_type, True)
-                            if got is None:
-                                break
+                        except InvalidHandle:
+                            return
+                        if got is None:
+                            break
+                        try:
                             handle(*got)
                         except Exception as exc:
-                            self.bad(f"unreadable ({type(exc).__name__})", f"{sub.topic_name}: {exc}")
+                            self.bad(f"unreadable ({type(exc).__name__})", f"{topic}: {exc}")
 
         self._reading_thread = threading.Thread(target=poll, name="fjm_live_reader", daemon=True)
         self._reading_thread.start()
 
     def _stop_reading(self) -> None:
-        if self._reading is None:
-            return
-        self._reading_stop.set()
-        self._reading_thread.join(timeout=2.0)
-        self._reading.destroy_node()
-        self._reading = None
+        """Stop the reading thread (the internal node goes with :meth:`destroy_node`)."""
+        if self._reading is not None:
+            self._reading_stop.set()
+            self._reading_thread.join(timeout=2.0)
 
     def _log(self, topic: str, message: Any, log_time: int) -> None:
         """Send ``message`` on ``topic``'s channel at ``log_time`` (ns) and count it."""
@@ -384,6 +386,9 @@ class LiveNode(Node, FjmNode):
     def destroy_node(self) -> None:
         self._stop_reading()
         self.server.stop()
+        if self._reading is not None and not self._reading_thread.is_alive():
+            self._reading.destroy_node()
+        self._reading = None
         super().destroy_node()
 
     def on_exit(self) -> None:

@@ -12,7 +12,6 @@ import json
 import os
 import signal
 import sys
-import threading
 import time
 from typing import Any, Callable, Collection, Sequence
 
@@ -109,28 +108,6 @@ def bounded_teardown(seconds: int = TEARDOWN_S):
         signal.alarm(0)
         faulthandler.cancel_dump_traceback_later()
         signal.signal(signal.SIGALRM, old)
-
-
-def teardown_apart(node: Node, seconds: float = TEARDOWN_S) -> bool:
-    """Destroy ``node`` and shut its context down on a daemon thread, waiting at most ``seconds``:
-    True when done, False when the teardown hangs (:data:`TEARDOWN_SPIN`; its stacks go to stderr
-    and the thread is left behind, so the caller's work goes on). For a process whose results
-    come after its node's teardown (``fjm run``'s own reader), on a context of its own."""
-    done = threading.Event()
-    context = node.context
-
-    def work() -> None:
-        try:
-            node.destroy_node()
-            rclpy.try_shutdown(context=context)
-        finally:
-            done.set()
-
-    threading.Thread(target=work, name="fjm-teardown", daemon=True).start()
-    if done.wait(seconds):
-        return True
-    faulthandler.dump_traceback(file=sys.stderr)
-    return False
 
 
 def make_executor(context: Any = None) -> Any:

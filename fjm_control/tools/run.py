@@ -108,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print
+    left: list = []
     try:
         spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
@@ -116,19 +117,20 @@ def main(argv: list[str] | None = None) -> int:
                        lock_memory=a.lock_memory, live=a.live, live_host=a.live_host)
         resolved = resolve(spec)
         with bar(spec.duration, "fjm run", enabled=not a.json, unit="s") as shown:
-            result = run(resolved, log if a.json else shown.write, progress=lambda s: shown.update(s - shown.n))
+            result = run(resolved, log if a.json else shown.write, progress=lambda s: shown.update(s - shown.n),
+                         leave=left)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
-        return 2
+        return _end(left, 2)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"fjm run: stopped by {signal.Signals(signum).name}; all nodes stopped"
               + (f", bag {a.bag} closed" if a.bag is not None and (a.bag / "metadata.yaml").exists() else ""),
               file=sys.stderr)
-        return 128 + signum
+        return _end(left, 128 + signum)
     if a.json:
         print(json.dumps(result))
-        return _end(result, 0)
+        return _end(left, 0)
     m = result["schemes"][a.scheme]
     r = result["run"]
     print(f"recorded {r['samples']} samples after the step ({r['recorded']} in all) in {r['wall_s']:.1f} s")
@@ -188,13 +190,14 @@ def main(argv: list[str] | None = None) -> int:
             of = f" of {b['joint_states_published']} published" if b["joint_states_published"] is not None else ""
             print(f"bag {b['path']} ({b['storage']}): {b['joint_states_recorded']} joint states{of}; " +
                   ", ".join(f"{t} {n}" for t, n in b["messages"].items()))
-    return _end(result, 0)
+    return _end(left, 0)
 
 
-def _end(result: dict, code: int) -> int:
-    """``code``; once the output is flushed, the process ends at once if its reader's teardown hung
-    (its thread, blocked in the middleware, would hold the interpreter's exit)."""
-    if result["run"].get("teardown_hung"):
+def _end(left: list, code: int) -> int:
+    """``code``. When the run left its reader (``left``, :func:`fjm_control.deploy.session.run`):
+    the output flushed, the process ends at once with ``code``, without the reader's middleware
+    teardown, which Fast DDS can hang in (docs/known-issues.md); its peers are gone already."""
+    if left:
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

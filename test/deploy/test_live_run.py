@@ -7,7 +7,7 @@ import socket
 
 import pytest
 
-from fjm_control.deploy.live import free_port, live_summary, live_url
+from fjm_control.deploy.live import CHOSEN_PORTS, free_port, live_summary, live_url
 from fjm_control.deploy.plan import node_sets
 from fjm_control.deploy.spec import RunSpec, resolve
 
@@ -20,7 +20,7 @@ def test_a_taken_port_is_refused_before_anything_starts_and_zero_picks_a_free_on
         with pytest.raises(ValueError, match=f"127.0.0.1:{taken} is in use.*--live 0"):
             free_port(None, taken)
     port = free_port(None, 0)
-    assert 0 < port < 65536
+    assert CHOSEN_PORTS[0] <= port < CHOSEN_PORTS[1]
     assert free_port("127.0.0.1", port) == port
 
 

@@ -303,28 +303,3 @@ def test_each_node_writes_its_refused_input_as_it_exits(ros, tmp_path):
     assert json.loads((tmp_path / "plain.json").read_text()) == {"bad_input": {}}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["counts.json", "plain.json"]
 
-
-def test_a_teardown_apart_leaves_a_hung_one_behind_and_ends_a_normal_one(monkeypatch):
-    import threading
-    import time
-
-    from fjm_control.ros.spin import teardown_apart
-
-    release = threading.Event()
-    hung_ctx, ctx = rclpy.Context(), rclpy.Context()
-    for c in (hung_ctx, ctx):
-        rclpy.init(args=["test"], context=c)
-    hung = rclpy.create_node("hung_teardown", context=hung_ctx)
-    destroy = hung.destroy_node
-    monkeypatch.setattr(hung, "destroy_node", lambda: (release.wait(30), destroy()))
-    t0 = time.monotonic()
-    assert teardown_apart(hung, seconds=0.5) is False
-    assert time.monotonic() - t0 < 5.0 and hung_ctx.ok()
-    normal = rclpy.create_node("normal_teardown", context=ctx)
-    assert teardown_apart(normal) is True and not ctx.ok()
-    release.set()
-    for _ in range(100):
-        if not hung_ctx.ok():
-            break
-        time.sleep(0.05)
-    assert not hung_ctx.ok()

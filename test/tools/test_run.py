@@ -16,10 +16,42 @@ def test_a_run_whose_response_never_settles_prints_its_metrics(monkeypatch, caps
                "max_abs_deflection_deg": 0.0, "modes": [{"freq_hz": None, "magnitude_db": None}]}
     result = {"schemes": {"pd_flc_flc": metrics},
               "run": {"samples": 10, "recorded": 12, "wall_s": 1.0, "delay_margin_ms": 5.0}}
-    monkeypatch.setattr(fjm_run, "run", lambda spec, log=print, progress=None: result)
+    monkeypatch.setattr(fjm_run, "run", lambda spec, log=print, progress=None, leave=None: result)
     assert main(["--duration", "1"]) == 0
     out = capsys.readouterr().out
     assert "rise never, settling (5 %) not within the run, overshoot 0.00 %, max |deflection| 0.00 deg" in out
+
+
+def test_a_run_that_left_its_reader_ends_the_process_after_its_output(monkeypatch, capsys):
+    """The reader ``fjm run`` leaves is not torn down (Fast DDS can hang there): once the results
+    are printed and flushed, the process ends with the run's status."""
+    from fjm_control.tools import run as fjm_run
+
+    metrics = {"rise_time_s": 0.25, "settling_time_s": 0.56, "overshoot_pct": 12.7,
+               "max_abs_deflection_deg": 7.5, "modes": [{"freq_hz": 2.9, "magnitude_db": -6.0}]}
+    result = {"schemes": {"pd_flc_flc": metrics},
+              "run": {"samples": 10, "recorded": 12, "wall_s": 1.0, "delay_margin_ms": 5.0}}
+    ended = []
+
+    def fake_run(spec, log=print, progress=None, leave=None):
+        leave.append("reader")
+        return result
+
+    monkeypatch.setattr(fjm_run, "run", fake_run)
+    monkeypatch.setattr(fjm_run.os, "_exit", lambda code: ended.append((code, capsys.readouterr().out)))
+    main(["--duration", "1", "--json"])
+    assert len(ended) == 1 and ended[0][0] == 0 and '"rise_time_s": 0.25' in ended[0][1]
+
+    def failing_run(spec, log=print, progress=None, leave=None):
+        leave.append("reader")
+        raise RuntimeError("nodes exited with errors")
+
+    monkeypatch.setattr(fjm_run, "run", failing_run)
+    main(["--duration", "1"])
+    assert ended[1][0] == 2
+    monkeypatch.setattr(fjm_run, "run", lambda spec, log=print, progress=None, leave=None: result)
+    ended.clear()
+    assert main(["--duration", "1"]) == 0 and ended == []
 
 
 def test_an_invalid_spec_is_exit_code_2(capsys):
