@@ -1,5 +1,6 @@
 """Fast DDS's files in /dev/shm: which there are, which a live process uses, and removing the ones
-a run left behind (the tests' clean-up at the end of a suite, and ``fjm bench``'s stall part)."""
+a run left behind (the tests' clean-up at the end of a suite, ``fjm bench``'s stall part, and
+``fjm run``'s own files as it ends without a teardown)."""
 
 from __future__ import annotations
 
@@ -18,11 +19,11 @@ def shm_entries() -> set[str]:
         return set()
 
 
-def shm_in_use() -> set[str]:
-    """Names of /dev/shm files some live process holds open or mapped."""
+def shm_in_use(exclude: int | None = None) -> set[str]:
+    """Names of /dev/shm files some live process (other than pid ``exclude``) holds open or mapped."""
     used: set[str] = set()
     for proc in pathlib.Path("/proc").iterdir():
-        if not proc.name.isdigit():
+        if not proc.name.isdigit() or (exclude is not None and int(proc.name) == exclude):
             continue
         try:
             for fd in (proc / "fd").iterdir():
@@ -38,10 +39,11 @@ def shm_in_use() -> set[str]:
     return used
 
 
-def clean_shm(before: set[str]) -> list[str]:
-    """Remove the Fast DDS files that appeared since ``before`` and that no live process uses
-    (what this run's processes left behind); never one that existed before. The names removed."""
-    gone = sorted(shm_entries() - before - shm_in_use())
+def clean_shm(before: set[str], exclude: int | None = None) -> list[str]:
+    """Remove the Fast DDS files that appeared since ``before`` and that no live process (other
+    than pid ``exclude``: a process about to end without its middleware's teardown) uses: what
+    this run's processes left behind; never one that existed before. The names removed."""
+    gone = sorted(shm_entries() - before - shm_in_use(exclude))
     for name in gone:
         (SHM / name).unlink(missing_ok=True)
     return gone

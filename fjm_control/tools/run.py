@@ -25,6 +25,7 @@ from fjm_control.core.defaults import RATE_HZ
 from fjm_control.core.live import DEFAULT_PORT
 from fjm_control.deploy.environment import LOCK_MODES, PUBLICATION_ENV, PUBLICATION_MODES, TRANSPORTS
 from fjm_control.deploy.session import run
+from fjm_control.deploy.shm import clean_shm, shm_entries
 from fjm_control.deploy.spec import PLANTS, RunSpec, resolve
 from fjm_control.offline.evaluation import modes_read_at, modes_text
 from fjm_control.tools.progress import bar
@@ -108,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print
-    left: list = []
+    left: list = [shm_entries()]
     try:
         spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
@@ -194,12 +195,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _end(left: list, code: int) -> int:
-    """``code``. When the run left its reader (``left``, :func:`fjm_control.deploy.session.run`):
-    the output flushed, the process ends at once with ``code``, without the reader's middleware
-    teardown, which Fast DDS can hang in (docs/known-issues.md); its peers are gone already."""
-    if left:
+    """``code``. ``left`` holds the Fast DDS files of /dev/shm before the run, then the reader the
+    run left (:func:`fjm_control.deploy.session.run`), if it did: then, the output flushed and the
+    shared-memory files only this process still uses removed, the process ends at once with
+    ``code``, without the reader's middleware teardown, which Fast DDS can hang in
+    (docs/known-issues.md); its peers are gone already."""
+    if len(left) > 1:
         sys.stdout.flush()
         sys.stderr.flush()
+        clean_shm(left[0], exclude=os.getpid())
         os._exit(code)
     return code
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from fjm_control.tools.run import main
@@ -39,8 +41,10 @@ def test_a_run_that_left_its_reader_ends_the_process_after_its_output(monkeypatc
 
     monkeypatch.setattr(fjm_run, "run", fake_run)
     monkeypatch.setattr(fjm_run.os, "_exit", lambda code: ended.append((code, capsys.readouterr().out)))
+    monkeypatch.setattr(fjm_run, "clean_shm", lambda before, exclude: ended.append(("clean", exclude)))
     main(["--duration", "1", "--json"])
-    assert len(ended) == 1 and ended[0][0] == 0 and '"rise_time_s": 0.25' in ended[0][1]
+    assert ended[0] == ("clean", os.getpid())
+    assert len(ended) == 2 and ended[1][0] == 0 and '"rise_time_s": 0.25' in ended[1][1]
 
     def failing_run(spec, log=print, progress=None, leave=None):
         leave.append("reader")
@@ -48,7 +52,7 @@ def test_a_run_that_left_its_reader_ends_the_process_after_its_output(monkeypatc
 
     monkeypatch.setattr(fjm_run, "run", failing_run)
     main(["--duration", "1"])
-    assert ended[1][0] == 2
+    assert ended[2] == ("clean", os.getpid()) and ended[3][0] == 2
     monkeypatch.setattr(fjm_run, "run", lambda spec, log=print, progress=None, leave=None: result)
     ended.clear()
     assert main(["--duration", "1"]) == 0 and ended == []
