@@ -232,7 +232,6 @@ class LiveNode(Node, FjmNode):
         samples = topic == JOINT_STATES
         shaped = topic == REFERENCE_SHAPED
         applied = topic == VOLTAGE_CMD
-
         timed = self.timed
 
         def cb(data: bytes, info: dict) -> None:

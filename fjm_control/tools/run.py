@@ -109,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     a = ap.parse_args(argv)
     log = (lambda s: None) if a.json else print
-    left: list = [shm_entries()]
+    shm_before = shm_entries()
+    left: list = []
     try:
         spec = RunSpec(a.scheme, a.duration, a.lockstep, a.params, a.out, a.rate, a.bag, a.storage, a.composed,
                        extra_params=tuple(a.extra_params), realtime=a.realtime, plant=a.plant,
@@ -122,16 +123,16 @@ def main(argv: list[str] | None = None) -> int:
                          leave=left)
     except (ValueError, FileNotFoundError, RuntimeError) as exc:
         print(f"fjm run: {exc}", file=sys.stderr)
-        return _end(left, 2)
+        return _end(left, shm_before, 2)
     except KeyboardInterrupt as exc:
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"fjm run: stopped by {signal.Signals(signum).name}; all nodes stopped"
               + (f", bag {a.bag} closed" if a.bag is not None and (a.bag / "metadata.yaml").exists() else ""),
               file=sys.stderr)
-        return _end(left, 128 + signum)
+        return _end(left, shm_before, 128 + signum)
     if a.json:
         print(json.dumps(result))
-        return _end(left, 0)
+        return _end(left, shm_before, 0)
     m = result["schemes"][a.scheme]
     r = result["run"]
     print(f"recorded {r['samples']} samples after the step ({r['recorded']} in all) in {r['wall_s']:.1f} s")
@@ -191,19 +192,19 @@ def main(argv: list[str] | None = None) -> int:
             of = f" of {b['joint_states_published']} published" if b["joint_states_published"] is not None else ""
             print(f"bag {b['path']} ({b['storage']}): {b['joint_states_recorded']} joint states{of}; " +
                   ", ".join(f"{t} {n}" for t, n in b["messages"].items()))
-    return _end(left, 0)
+    return _end(left, shm_before, 0)
 
 
-def _end(left: list, code: int) -> int:
-    """``code``. ``left`` holds the Fast DDS files of /dev/shm before the run, then the reader the
-    run left (:func:`fjm_control.deploy.session.run`), if it did: then, the output flushed and the
-    shared-memory files only this process still uses removed, the process ends at once with
-    ``code``, without the reader's middleware teardown, which Fast DDS can hang in
-    (docs/known-issues.md); its peers are gone already."""
-    if len(left) > 1:
+def _end(left: list, shm_before: set[str], code: int) -> int:
+    """``code``. When the run left its reader (``left``, :func:`fjm_control.deploy.session.run`):
+    the output flushed and the Fast DDS files of /dev/shm that appeared since ``shm_before`` and
+    only this process still uses removed, the process ends at once with ``code``, without the
+    reader's middleware teardown, which Fast DDS can hang in (docs/known-issues.md); its peers are
+    gone already."""
+    if left:
         sys.stdout.flush()
         sys.stderr.flush()
-        clean_shm(left[0], exclude=os.getpid())
+        clean_shm(shm_before, exclude=os.getpid())
         os._exit(code)
     return code
 
